@@ -1,0 +1,72 @@
+"""The metrics of one run, computed from the station's logs after the simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def ee_positions(plant, arms, q_samples: np.ndarray) -> dict:
+    """End-effector positions [m] of each arm for every column of q_samples (nq × N)."""
+    ctx = plant.CreateDefaultContext()
+    out = {arm.name: np.empty((q_samples.shape[1], 3)) for arm in arms}
+    for k in range(q_samples.shape[1]):
+        plant.SetPositions(ctx, q_samples[:, k])
+        for arm in arms:
+            out[arm.name][k] = arm.ee_frame.CalcPoseInWorld(ctx).translation()
+    return out
+
+
+def _round(x, nd=6):
+    return None if x is None else float(round(float(x), nd))
+
+
+def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
+    """The `--json` record of a run (keys documented in the README)."""
+    sc, station = sim.scenario, sim.station
+    plant, arms = station.plant, station.arms
+    logs = sim.logs()
+    t = logs["state"].sample_times()
+    x = logs["state"].data()
+    nq = plant.num_positions()
+    ee = ee_positions(plant, arms, x[:nq])
+    goals = {"left": np.asarray(sc.goal_left), "right": np.asarray(sc.goal_right)}
+    err = {s: np.linalg.norm(ee[s] - goals[s], axis=1) for s in goals}
+    tol = sc.goal_tolerance
+    time_to_goal = {}
+    for s, e in err.items():
+        hit = np.flatnonzero(e < tol)
+        time_to_goal[s] = float(t[hit[0]]) if hit.size else None
+    reached = {s: bool(err[s][-1] < tol) for s in err}
+    n_updates = int(round(duration / sc.control_period))
+    if all(time_to_goal[s] is not None for s in time_to_goal):
+        iterations = int(np.ceil(max(time_to_goal.values()) / sc.control_period - 1e-9))
+    else:
+        iterations = n_updates
+    d = logs["min_distance"].data()[0]
+    tau = logs["torque"].data()
+    steps = getattr(sim.controller, "step_times_us", None)
+    step_us = None
+    if steps:
+        a = np.asarray(steps)
+        step_us = {"median": _round(np.median(a), 2), "p99": _round(np.percentile(a, 99), 2)}
+    min_d = float(d.min())
+    return {
+        "scenario": sc.description or "custom",
+        "method": sc.method,
+        "seed": sc.seed,
+        "sim_time_s": _round(t[-1]),
+        "wall_time_s": _round(wall_time_s, 4),
+        "safety_distance_m": sc.safety_distance,
+        "min_distance_m": _round(min_d),
+        "final_distance_m": _round(d[-1]),
+        "collided": bool(min_d < 0.0),
+        "safety_violated": bool(min_d < sc.safety_distance - 1e-3),
+        "goal_tolerance_m": tol,
+        "goal_error_m": {s: _round(err[s][-1]) for s in err},
+        "reached": reached,
+        "time_to_goal_s": time_to_goal,
+        "iterations": iterations,
+        "controller_step_us": step_us,
+        "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
+        "max_joint_torque_nm": _round(np.abs(tau).max()),
+    }

@@ -1,0 +1,139 @@
+"""The `Scenario` dataclass and its YAML loader (`pydrake.common.yaml.yaml_load_typed`).
+
+A scenario file holds any subset of the fields below; the rest keep their defaults. Built-in
+scenarios live in `models/scenarios/NAME.yaml`; `run_sim.py --scenario-file PATH` loads a user's own.
+"""
+
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_load_typed
+
+from systems.apf_params import TApfParams, VpApfParams
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
+METHODS = ("hold", "quintic", "t_apf", "vp_apf")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run: the message names the problem in one line."""
+
+
+@dataclass
+class PidParams:
+    """Joint PID gains from the mass matrix M at the start pose: k_p = m_i ω², k_d = 2 ζ ω m_i, with
+    m_i = 1/(M⁻¹)_ii the joint's apparent inertia when the other joints are free.
+
+    Args:
+        bandwidth: ω [rad/s].
+        damping_ratio: ζ [-].
+        ki_ratio: k_i = ki_ratio · k_p [1/s] (0 disables the integral term).
+    """
+
+    bandwidth: float = 60.0
+    damping_ratio: float = 2.0
+    ki_ratio: float = 0.0
+
+
+@dataclass
+class Scenario:
+    """One simulated task for the dual-arm robot.
+
+    Args:
+        description: free text.
+        robot: Drake model directives (or URDF/SDFormat) of both arms; `package://vp_apf_dual_arm/...` is ours.
+        left_model, right_model: model-instance names of the two arms in `robot`.
+        ee_frame: name of the end-effector frame in each arm ("body7" of Algorithm 1).
+        q0_left, q0_right: initial joint angles [rad].
+        goal_left, goal_right: end-effector goals [m] in the robot frame R (= Drake's world frame).
+        safety_distance: d [m], the minimum allowed distance between the arms' surfaces.
+        goal_tolerance: [m], end-effector to goal distance that counts as reached.
+        control_period: [s], period of the controller's discrete update (paper: one iteration).
+        duration: [s] of simulated time.
+        time_step: [s], the MultibodyPlant's discrete step.
+        method: one of hold, quintic, t_apf, vp_apf.
+        seed: seed of the random disturbance (Algorithm 1) and of anything else random.
+        pid: joint PID gains.
+        vp_apf, t_apf: parameters of the two potential-field laws.
+    """
+
+    description: str = ""
+    robot: str = "package://vp_apf_dual_arm/dual_arm.dmd.yaml"
+    left_model: str = "left"
+    right_model: str = "right"
+    ee_frame: str = "link7"
+    q0_left: list[float] = field(default_factory=lambda: [0.0] * 6)
+    q0_right: list[float] = field(default_factory=lambda: [0.0] * 6)
+    goal_left: list[float] = field(default_factory=lambda: [0.168, -0.0427, -0.354])
+    goal_right: list[float] = field(default_factory=lambda: [0.618, 0.0427, -0.354])
+    safety_distance: float = 0.4
+    goal_tolerance: float = 0.005
+    control_period: float = 0.005
+    duration: float = 10.0
+    time_step: float = 0.001
+    method: str = "vp_apf"
+    seed: int = 0
+    pid: PidParams = field(default_factory=PidParams)
+    vp_apf: VpApfParams = field(default_factory=VpApfParams)
+    t_apf: TApfParams = field(default_factory=TApfParams)
+
+
+def builtin_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def _first_line(e: Exception) -> str:
+    text = str(e).strip().splitlines()
+    return text[0] if text else type(e).__name__
+
+
+def load_scenario(name=None, path=None) -> Scenario:
+    """Load a built-in scenario by name, or a user's file by path; raises ScenarioError on bad input."""
+    if path is None:
+        if name not in builtin_scenarios():
+            raise ScenarioError(f"unknown scenario {name!r} (built-in: {', '.join(builtin_scenarios())})")
+        path = SCENARIO_DIR / f"{name}.yaml"
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
+    except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
+        raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
+    validate(scenario)
+    return scenario
+
+
+def _finite(name: str, xs, n: int) -> None:
+    if len(xs) != n:
+        raise ScenarioError(f"{name} needs {n} numbers, got {len(xs)}")
+    if not all(math.isfinite(float(x)) for x in xs):
+        raise ScenarioError(f"{name} {list(xs)} is not finite")
+
+
+def _positive(name: str, x: float, allow_zero: bool = False) -> None:
+    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
+        raise ScenarioError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
+
+
+def validate(s: Scenario) -> None:
+    """Checks that need no plant (reachability is checked where the plant is built)."""
+    if s.method not in METHODS:
+        raise ScenarioError(f"unknown method {s.method!r} (one of: {', '.join(METHODS)})")
+    for name in ("q0_left", "q0_right", "goal_left", "goal_right"):
+        _finite(name, getattr(s, name), 6 if name.startswith("q0") else 3)
+    for name in ("duration", "control_period", "time_step", "goal_tolerance"):
+        _positive(name, getattr(s, name))
+    _positive("safety_distance", s.safety_distance, allow_zero=True)
+    if s.control_period < s.time_step - 1e-12:
+        raise ScenarioError(f"control_period {s.control_period} is shorter than time_step {s.time_step}")
+    _positive("pid.bandwidth", s.pid.bandwidth)
+    _positive("pid.damping_ratio", s.pid.damping_ratio)
+    _positive("pid.ki_ratio", s.pid.ki_ratio, allow_zero=True)
+    for name in ("vp_apf", "t_apf"):
+        try:
+            getattr(s, name).validate(prefix=name)
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None

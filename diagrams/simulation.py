@@ -1,0 +1,107 @@
+"""Build and run one closed-loop simulation of a scenario: station + controller (+ Meshcat)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import Solve
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+
+from diagrams.controllers import add_controller
+from diagrams.metrics import compute_metrics
+from diagrams.scenario import Scenario, ScenarioError
+from diagrams.station import DualArmStation, add_dual_arm_station
+
+
+def simulator_config(scenario: Scenario) -> SimulatorConfig:
+    """Explicit Euler at the plant's step: the plant is discrete, so the integrator only carries the
+    PIDs' error integral; one derivative evaluation per step keeps the PID and gravity ports from being
+    recomputed at every RK stage (see STYLE.md). `tests/test_station.py` checks it against RK3."""
+    return SimulatorConfig(integration_scheme="explicit_euler", max_step_size=scenario.time_step,
+                           use_error_control=False, target_realtime_rate=0.0, publish_every_time_step=False)
+
+
+def solve_goal_ik(plant, arm, goal, q_seed, rng, tries: int = 12, tol: float = 1e-4):
+    """Joint angles of `arm` that put its end-effector on `goal` (Drake's InverseKinematics), or None.
+
+    Only this arm's joints move; the first try starts from q_seed, later ones from random angles.
+    """
+    for k in range(tries):
+        ik = InverseKinematics(plant)
+        ik.AddPositionConstraint(arm.ee_frame, np.zeros(3), plant.world_frame(),
+                                 np.asarray(goal) - tol, np.asarray(goal) + tol)
+        q_guess = np.array(q_seed, dtype=float)
+        if k > 0:
+            q_guess[arm.q_indices] = rng.uniform(arm.q_lower, arm.q_upper)
+        others = np.setdiff1d(np.arange(plant.num_positions()), arm.q_indices)
+        prog = ik.prog()
+        prog.AddBoundingBoxConstraint(q_guess[others], q_guess[others], ik.q()[others])
+        prog.AddQuadraticErrorCost(np.eye(len(arm.q_indices)), q_seed[arm.q_indices], ik.q()[arm.q_indices])
+        prog.SetInitialGuess(ik.q(), q_guess)
+        result = Solve(prog)
+        if result.is_success():
+            return result.GetSolution(ik.q())[arm.q_indices]
+    return None
+
+
+def check_goals(station: DualArmStation, scenario: Scenario) -> dict:
+    """Raise ScenarioError for a goal that no joint configuration reaches; return the IK solutions."""
+    rng = np.random.default_rng(scenario.seed)
+    solutions = {}
+    for arm, goal in zip(station.arms, (scenario.goal_left, scenario.goal_right)):
+        q = solve_goal_ik(station.plant, arm, goal, station.q0, rng)
+        if q is None:
+            raise ScenarioError(f"goal_{arm.name} {list(goal)} is out of reach of the {arm.name} arm")
+        solutions[arm.name] = q
+    return solutions
+
+
+@dataclass
+class Simulation:
+    scenario: Scenario
+    station: DualArmStation
+    controller: object
+    diagram: object
+    simulator: Simulator
+    visualizer: object = None
+
+    def run(self, duration: float | None = None) -> dict:
+        """Advance to `duration` (the scenario's by default) and return the run's metrics."""
+        duration = self.scenario.duration if duration is None else duration
+        if self.visualizer is not None:
+            self.visualizer.StartRecording(False)
+        self.simulator.Initialize()
+        t0 = time.perf_counter()
+        self.simulator.AdvanceTo(duration)
+        wall = time.perf_counter() - t0
+        if self.visualizer is not None:
+            self.visualizer.StopRecording()
+            self.visualizer.PublishRecording()
+        return compute_metrics(self, wall, duration)
+
+    def logs(self) -> dict:
+        ctx = self.simulator.get_context()
+        return {k: lg.FindLog(ctx) for k, lg in self.station.loggers.items()}
+
+
+def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True) -> Simulation:
+    """The whole diagram for `scenario.method`, with a simulator ready to run."""
+    builder = DiagramBuilder()
+    station = add_dual_arm_station(builder, scenario)
+    goal_q = check_goals(station, scenario) if check_reach else None
+    controller = add_controller(builder, station, scenario, goal_q)
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, station.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 32))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    plant_ctx = station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    station.plant.SetPositions(plant_ctx, station.q0)
+    return Simulation(scenario, station, controller, diagram, simulator, visualizer)

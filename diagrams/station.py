@@ -1,0 +1,183 @@
+"""The dual-arm station: MultibodyPlant + SceneGraph, collision filters, PID joint control, gravity
+feed-forward and logging. Nothing else in the project knows how the plant is built.
+
+A controller plugs in by reading `station.state_output` (the plant's full state [q; v], 24) and
+`station.query_output` (SceneGraph's query object) and driving `station.desired_state_input`
+(the desired [q; v] of all 12 joints, in the plant's own order).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.controllers import InverseDynamics, PidController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain, PassThrough
+
+from diagrams.scenario import Scenario, ScenarioError
+from systems.clearance_monitor import ArmClearanceMonitor
+
+PACKAGE_XML = Path(__file__).resolve().parent.parent / "models" / "vp_apf_dual_arm" / "package.xml"
+SIDES = ("left", "right")
+
+
+@dataclass
+class ArmHandles:
+    """What a controller needs to know of one arm; built once, used on every step."""
+
+    name: str
+    instance: object  # ModelInstanceIndex
+    ee_frame: object  # Frame of the end-effector point E
+    q_indices: np.ndarray  # this arm's entries in the plant's q
+    v_indices: np.ndarray  # ... and in v
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_limit: np.ndarray
+    body_indices: tuple  # BodyIndex of every body of the arm
+
+
+def add_robot(plant, scenario: Scenario) -> list:
+    """Parse the scenario's robot into `plant` (not yet finalized); returns the model instances."""
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(PACKAGE_XML))
+    try:
+        if "://" in scenario.robot:
+            return parser.AddModelsFromUrl(scenario.robot)
+        return parser.AddModels(scenario.robot)
+    except Exception as e:
+        raise ScenarioError(f"cannot load robot {scenario.robot!r}: {str(e).splitlines()[0]}") from None
+
+
+def arm_handles(plant, scenario: Scenario) -> tuple[ArmHandles, ArmHandles]:
+    """Handles of the left and right arm of a finalized plant."""
+    arms = []
+    for side, model in zip(SIDES, (scenario.left_model, scenario.right_model)):
+        if not plant.HasModelInstanceNamed(model):
+            raise ScenarioError(f"robot has no model instance {model!r} for the {side} arm")
+        instance = plant.GetModelInstanceByName(model)
+        if not plant.HasFrameNamed(scenario.ee_frame, instance):
+            raise ScenarioError(f"{side} arm has no end-effector frame {scenario.ee_frame!r}")
+        joints = [plant.get_joint(j) for j in plant.GetJointIndices(instance) if plant.get_joint(j).num_velocities() == 1]
+        if len(joints) != 6:
+            raise ScenarioError(f"{side} arm has {len(joints)} single-DOF joints, expected 6")
+        arms.append(ArmHandles(
+            name=side, instance=instance, ee_frame=plant.GetFrameByName(scenario.ee_frame, instance),
+            q_indices=np.array([j.position_start() for j in joints]),
+            v_indices=np.array([j.velocity_start() for j in joints]),
+            q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
+            q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
+            v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]),
+            body_indices=tuple(plant.GetBodyIndices(instance))))
+    return tuple(arms)
+
+
+def filter_all_but_inter_arm_pairs(plant, scene_graph, arms) -> None:
+    """Exclude every geometry pair inside one arm, so SceneGraph reports only left-vs-right pairs.
+
+    Drake filters only parent–child pairs; with zero-length D-H links, links i and i+2 meet at one
+    joint and would report a permanent contact. The paper treats each arm as the other's obstacle and
+    nothing else, so every intra-arm pair is filtered here, once, in SceneGraph.
+    """
+    manager = scene_graph.collision_filter_manager()
+    for arm in arms:
+        bodies = [plant.get_body(b) for b in arm.body_indices]
+        manager.Apply(CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(bodies)))
+
+
+def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
+    q0 = np.zeros(plant.num_positions())
+    for arm, q in zip(arms, (scenario.q0_left, scenario.q0_right)):
+        q = np.asarray(q, dtype=float)
+        if np.any(q < arm.q_lower) or np.any(q > arm.q_upper):
+            raise ScenarioError(f"q0_{arm.name} {list(q)} is outside the joint limits")
+        q0[arm.q_indices] = q
+    return q0
+
+
+def selection(rows, n: int) -> np.ndarray:
+    S = np.zeros((len(rows), n))
+    S[np.arange(len(rows)), rows] = 1.0
+    return S
+
+
+@dataclass
+class DualArmStation:
+    builder: DiagramBuilder
+    plant: object
+    scene_graph: SceneGraph
+    arms: tuple
+    q0: np.ndarray
+    state_output: object
+    query_output: object
+    desired_state_input: object
+    loggers: dict
+
+
+def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArmStation:
+    """Add plant, SceneGraph, PIDs, gravity feed-forward and loggers to `builder`."""
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=scenario.time_step, discrete_contact_approximation="sap"), builder)
+    add_robot(plant, scenario)
+    plant.Finalize()
+    arms = arm_handles(plant, scenario)
+    filter_all_but_inter_arm_pairs(plant, scene_graph, arms)
+    q0 = initial_positions(plant, arms, scenario)
+    nq, nv = plant.num_positions(), plant.num_velocities()
+
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q0)
+    # Apparent inertia of each joint with the others free, 1/(M⁻¹)_ii: with M_ii instead, joints 1
+    # and 3 (nearly parallel axes at the start pose) get gains whose sum drives their weakly inert
+    # difference mode unstable at a 1 ms step (seen as ±effort-limit chatter).
+    M_diag = 1.0 / np.diag(np.linalg.inv(plant.CalcMassMatrix(ctx)))
+
+    desired = builder.AddNamedSystem("desired_state", PassThrough(nq + nv))
+    gravity = builder.AddNamedSystem(
+        "gravity_feedforward", InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
+    w, z, kir = scenario.pid.bandwidth, scenario.pid.damping_ratio, scenario.pid.ki_ratio
+    for arm in arms:
+        m = M_diag[arm.v_indices]
+        kp = m * w * w
+        pid = builder.AddNamedSystem(f"{arm.name}_pid", PidController(kp=kp, ki=kir * kp, kd=2 * z * w * m))
+        pick_desired = builder.AddNamedSystem(
+            f"{arm.name}_desired", MatrixGain(selection(np.r_[arm.q_indices, nq + arm.v_indices], nq + nv)))
+        pick_gravity = builder.AddNamedSystem(f"{arm.name}_gravity", MatrixGain(selection(arm.v_indices, nv)))
+        total = builder.AddNamedSystem(f"{arm.name}_torque", Adder(2, len(arm.v_indices)))
+        builder.Connect(desired.get_output_port(), pick_desired.get_input_port())
+        builder.Connect(pick_desired.get_output_port(), pid.get_input_port_desired_state())
+        builder.Connect(plant.get_state_output_port(arm.instance), pid.get_input_port_estimated_state())
+        builder.Connect(gravity.get_output_port_generalized_force(), pick_gravity.get_input_port())
+        builder.Connect(pid.get_output_port_control(), total.get_input_port(0))
+        builder.Connect(pick_gravity.get_output_port(), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), plant.get_actuation_input_port(arm.instance))
+
+    monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor())
+    builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
+    period = scenario.control_period
+    loggers = {
+        "state": LogVectorOutput(plant.get_state_output_port(), builder, period),
+        "torque": LogVectorOutput(plant.get_net_actuation_output_port(), builder, period),
+        "min_distance": LogVectorOutput(monitor.get_output_port(), builder, period),
+        "desired": LogVectorOutput(desired.get_output_port(), builder, period),
+    }
+    return DualArmStation(builder=builder, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
+                          state_output=plant.get_state_output_port(),
+                          query_output=scene_graph.get_query_output_port(),
+                          desired_state_input=desired.get_input_port(), loggers=loggers)
+
+
+def make_plant(scenario: Scenario, time_step: float = 0.0):
+    """A stand-alone (plant, scene_graph, diagram, arms) for kinematics, IK and tests."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=time_step), builder)
+    add_robot(plant, scenario)
+    plant.Finalize()
+    arms = arm_handles(plant, scenario)
+    filter_all_but_inter_arm_pairs(plant, scene_graph, arms)
+    return plant, scene_graph, builder.Build(), arms

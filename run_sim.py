@@ -1,0 +1,116 @@
+"""Reactive dual-arm self-collision avoidance (VP-APF, Zhang et al. 2021) in one Drake simulation.
+
+Usage:
+  python run_sim.py [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
+                    [--json PATH] [--plots DIR] [--meshcat] [--record PATH.html]
+  python run_sim.py --list
+
+SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
+the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
+browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. The metrics are
+printed and, with --json, written to a file.
+
+Exit codes: 0 success, 2 bad input (one line on stderr naming the problem).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from diagrams.scenario import METHODS, ScenarioError, builtin_scenarios, load_scenario, validate
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", nargs="?", default="paper", help="built-in scenario name (default: paper)")
+    p.add_argument("--scenario-file", type=Path, help="load a scenario YAML file instead")
+    p.add_argument("--method", help=f"one of {', '.join(METHODS)} (default: the scenario's)")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    p.add_argument("--json", type=Path, help="write the metrics to this file")
+    p.add_argument("--plots", type=Path, help="write plots into this folder")
+    p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat on localhost, wait for Ctrl-C")
+    p.add_argument("--record", type=Path, help="save a self-contained HTML replay of the run")
+    p.add_argument("--list", action="store_true", help="list the built-in scenarios and methods")
+    return p
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _scenario(args):
+    sc = load_scenario(path=args.scenario_file) if args.scenario_file else load_scenario(args.scenario)
+    if args.method is not None:
+        sc.method = args.method
+    if args.duration is not None:
+        sc.duration = args.duration
+    if args.seed is not None:
+        sc.seed = args.seed
+    validate(sc)
+    return sc
+
+
+def _write_json(path: Path, data) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(path)  # an earlier file survives a failed write
+
+
+def run_single(args) -> int:
+    sc = _scenario(args)
+    from diagrams.simulation import build_simulation
+    meshcat = None
+    if args.meshcat or args.record:
+        from pydrake.geometry import Meshcat, MeshcatParams
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=0 if not args.meshcat else 7000))
+        if args.meshcat:
+            print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    sim = build_simulation(sc, meshcat=meshcat)
+    metrics = sim.run()
+    print(json.dumps(metrics, indent=2))
+    if args.json:
+        _write_json(args.json, metrics)
+    if args.plots:
+        from diagrams.plots import plot_single
+        for f in plot_single(sim, args.plots):
+            print(f"wrote {f}")
+    if args.record:
+        args.record.parent.mkdir(parents=True, exist_ok=True)
+        args.record.write_text(meshcat.StaticHtml())
+        print(f"wrote {args.record}")
+    if args.meshcat:
+        print(f"replay at {meshcat.web_url()} (Ctrl-C to exit)", flush=True)
+        try:
+            import time
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.list:
+            print("scenarios: " + " ".join(builtin_scenarios()))
+            print("methods:   " + " ".join(METHODS))
+            return 0
+        if args.duration is not None and not args.duration > 0:
+            raise ScenarioError(f"--duration must be positive, got {args.duration}")
+        return run_single(args)
+    except ScenarioError as e:
+        return _fail(str(e))
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""Parameters of the two potential-field laws, with the paper's symbols, units and equations.
+
+Both laws measure the clearance from the safety distance d, as Algorithm 2 does (`norm(dj) - d`):
+ρ = (signed distance between the arms' surfaces) − d. Both are set from the scenario YAML
+(`vp_apf:` and `t_apf:` sections).
+"""
+
+
+import math
+from dataclasses import dataclass, fields
+
+
+def _check(obj, prefix: str, nonneg: tuple[str, ...], positive: tuple[str, ...]) -> None:
+    for f in fields(obj):
+        x = getattr(obj, f.name)
+        if isinstance(x, (int, float)) and not math.isfinite(x):
+            raise ValueError(f"{prefix}.{f.name} is not finite: {x}")
+        if f.name in positive and not x > 0:
+            raise ValueError(f"{prefix}.{f.name} must be positive, got {x}")
+        if f.name in nonneg and x < 0:
+            raise ValueError(f"{prefix}.{f.name} must be non-negative, got {x}")
+
+
+@dataclass
+class VpApfParams:
+    """VP-APF (Section 3.3, Algorithms 1–2).
+
+    Args:
+        zeta: ζ [1/s], attraction gain (Eq 9–10), the time scale of Eq 18's speed.
+        p0: p_0 [m], attraction saturation distance (Eq 18; Algorithm 2 uses 0.05): v_att = ζ·e inside
+            p0, ζ·p0·ê outside (e = p_goal − p_end).
+        eta: η [m^(3−n)/s], repulsion speed coefficient (Eq 19–20; Algorithm 2 uses 1/600).
+        n: exponent of the goal-distance factor ‖e‖^n (Eq 15–17) [-].
+        p1: p_1 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 19).
+        damping: λ [m], damping of the least-squares Jacobian inverse (Eq 21–22): J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹.
+        stall_speed: [rad/s], ‖q̇‖ below which an arm away from its goal counts as stuck (Algorithm 1's
+            `norm(dq) < 0.002` per iteration).
+        disturbance_speed: [rad/s], size of the random joint-speed disturbance added to joints 1–3 of a
+            stuck arm (Algorithm 1's `0.001*ones(3,1)` per iteration; 0.2 rad/s × 5 ms = 0.001 rad).
+        clearance_floor: [m], smallest ρ used in Eq 20 (keeps the repulsion finite at or inside d).
+    """
+
+    zeta: float = 6.0
+    p0: float = 0.05
+    eta: float = 1.0 / 600.0
+    n: float = 2.0
+    p1: float = 0.1
+    damping: float = 0.05
+    stall_speed: float = 0.02
+    disturbance_speed: float = 0.2
+    clearance_floor: float = 0.002
+
+    def validate(self, prefix: str = "vp_apf") -> None:
+        _check(self, prefix, nonneg=("eta", "n", "damping", "stall_speed", "disturbance_speed"),
+               positive=("zeta", "p0", "p1", "clearance_floor"))
+
+
+@dataclass
+class TApfParams:
+    """Traditional APF (Eq 9–14), forces mapped through the Jacobian transpose (Khatib 1986).
+
+    Args:
+        zeta: ζ [1/s], attraction gain (Eq 10): F_a = ζ (p_goal − p_end), not saturated.
+        eta: η [m²/s], repulsion gain (Eq 12): F_r = η (1/ρ − 1/p1) / ρ² along ∇ρ.
+        p1: d_0 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 11).
+        transpose_gain: k [rad²/m²], q̇ = k (J_Eᵀ F_a + J_mᵀ F_r).
+        clearance_floor: [m], smallest ρ used in Eq 12.
+    """
+
+    zeta: float = 6.0
+    eta: float = 1.0 / 600.0
+    p1: float = 0.1
+    transpose_gain: float = 1.0
+    clearance_floor: float = 0.002
+
+    def validate(self, prefix: str = "t_apf") -> None:
+        _check(self, prefix, nonneg=("eta",), positive=("zeta", "p1", "transpose_gain", "clearance_floor"))

@@ -1,0 +1,70 @@
+"""run_sim.py: listing, JSON metrics, and one-line errors with exit code 2 on bad input."""
+
+import json
+import subprocess
+import sys
+import unittest
+from pathlib import Path
+
+import run_sim
+
+ROOT = Path(__file__).resolve().parent.parent
+KEYS = {"scenario", "method", "seed", "sim_time_s", "wall_time_s", "safety_distance_m", "min_distance_m",
+        "final_distance_m", "collided", "safety_violated", "goal_tolerance_m", "goal_error_m", "reached",
+        "time_to_goal_s", "iterations", "controller_step_us", "max_joint_speed_rad_s", "max_joint_torque_nm"}
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, str(ROOT / "run_sim.py"), *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600)
+
+
+class TestCli(unittest.TestCase):
+    def test_list_names_paper(self):
+        r = cli("--list")
+        self.assertEqual(r.returncode, 0)
+        self.assertIn("paper", r.stdout)
+
+    def test_hold_json_has_every_key(self):
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "out.json"
+            self.assertEqual(run_sim.main(["paper", "--method", "hold", "--duration", "0.5", "--json", str(out)]), 0)
+            m = json.loads(out.read_text())
+        self.assertLessEqual(KEYS, set(m))
+        self.assertEqual(m["method"], "hold")
+        self.assertAlmostEqual(m["sim_time_s"], 0.5, delta=1e-9)
+        self.assertAlmostEqual(m["min_distance_m"], 0.5, delta=1e-3)
+        self.assertFalse(m["collided"])
+        self.assertFalse(m["safety_violated"])
+        self.assertEqual(set(m["goal_error_m"]), {"left", "right"})
+        self.assertGreater(m["goal_error_m"]["left"], 0.5)
+        self.assertEqual(m["iterations"], 100)
+
+    def test_bad_input_is_one_line_and_exit_2(self):
+        import tempfile
+        cases = {
+            "unknown scenario": (["nope"], "unknown scenario"),
+            "unknown method": (["--method", "fly"], "unknown method"),
+            "negative duration": (["--duration", "-1"], "duration"),
+        }
+        files = {
+            "unknown key": ("foo: 1\n", "unknown to the schema"),
+            "malformed yaml": ("goal_left: [1, 2\n", "bad scenario file"),
+            "unreachable goal": ("goal_left: [3.0, 3.0, 3.0]\nmethod: hold\n", "out of reach"),
+            "nan goal": ("goal_right: [.nan, 0.0, 0.0]\n", "not finite"),
+            "negative gain": ("vp_apf: {eta: -1.0}\n", "vp_apf.eta"),
+            "wrong length": ("q0_left: [0, 0]\n", "q0_left"),
+        }
+        with tempfile.TemporaryDirectory() as d:
+            for name, (text, _) in files.items():
+                p = Path(d) / f"{name.replace(' ', '_')}.yaml"
+                p.write_text(text)
+                cases[name] = (["--scenario-file", str(p)], files[name][1])
+            for name, (args, needle) in cases.items():
+                with self.subTest(name):
+                    r = cli(*args)
+                    self.assertEqual(r.returncode, 2, r.stderr)
+                    self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+                    self.assertIn(needle, r.stderr)
+                    self.assertNotIn("Traceback", r.stderr)
