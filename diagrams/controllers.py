@@ -4,10 +4,13 @@ the avoidance laws, SceneGraph's query object) and drives the station's `desired
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from diagrams.scenario import Scenario, ScenarioError
 from diagrams.station import DualArmStation
+from systems.quintic import QuinticTrajectory
+from systems.t_apf import TApfController
+from systems.vp_apf import VpApfController
 
 
 def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=None):
@@ -18,4 +21,26 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         hold = builder.AddNamedSystem("hold", ConstantVectorSource(np.r_[station.q0, np.zeros(nv)]))
         builder.Connect(hold.get_output_port(), station.desired_state_input)
         return None
-    raise ScenarioError(f"method {scenario.method!r} is not implemented")
+    goals = np.array([scenario.goal_left, scenario.goal_right])
+    if scenario.method == "quintic":
+        qf = station.q0.copy()
+        for arm in station.arms:
+            qf[arm.q_indices] = goal_q[arm.name]
+        law = QuinticTrajectory(station.q0, qf, scenario.quintic_move_time, scenario.control_period)
+    elif scenario.method == "vp_apf":
+        law = VpApfController(station.plant, station.arms, goals, scenario.safety_distance,
+                              scenario.control_period, scenario.goal_tolerance, station.q0,
+                              scenario.vp_apf, seed=scenario.seed)
+    elif scenario.method == "t_apf":
+        law = TApfController(station.plant, station.arms, goals, scenario.safety_distance,
+                             scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf)
+    else:
+        raise ScenarioError(f"unknown method {scenario.method!r}")
+    builder.AddNamedSystem(scenario.method, law)
+    if law.HasInputPort("estimated_state"):
+        builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
+        builder.Connect(station.query_output, law.GetInputPort("query_object"))
+        station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder,
+                                                       scenario.control_period)
+    builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
+    return law

@@ -55,6 +55,7 @@ class Scenario:
         time_step: [s], the MultibodyPlant's discrete step.
         method: one of hold, quintic, t_apf, vp_apf.
         seed: seed of the random disturbance (Algorithm 1) and of anything else random.
+        quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
         pid: joint PID gains.
         vp_apf, t_apf: parameters of the two potential-field laws.
     """
@@ -75,6 +76,7 @@ class Scenario:
     time_step: float = 0.001
     method: str = "vp_apf"
     seed: int = 0
+    quintic_move_time: float = 5.0
     pid: PidParams = field(default_factory=PidParams)
     vp_apf: VpApfParams = field(default_factory=VpApfParams)
     t_apf: TApfParams = field(default_factory=TApfParams)
@@ -124,7 +126,7 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"unknown method {s.method!r} (one of: {', '.join(METHODS)})")
     for name in ("q0_left", "q0_right", "goal_left", "goal_right"):
         _finite(name, getattr(s, name), 6 if name.startswith("q0") else 3)
-    for name in ("duration", "control_period", "time_step", "goal_tolerance"):
+    for name in ("duration", "control_period", "time_step", "goal_tolerance", "quintic_move_time"):
         _positive(name, getattr(s, name))
     _positive("safety_distance", s.safety_distance, allow_zero=True)
     if s.control_period < s.time_step - 1e-12:

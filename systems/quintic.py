@@ -1,0 +1,35 @@
+"""QuinticTrajectory: the paper's collision-blind baseline (Figures 6–7), a fifth-order joint trajectory."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class QuinticTrajectory(LeafSystem):
+    """q(t) = q0 + (qf − q0)(10 s³ − 15 s⁴ + 6 s⁵), s = t/T clipped to [0, 1]: zero velocity and
+    acceleration at both ends (the fifth-order polynomial the paper plans with). No avoidance.
+
+    Output `desired_state` ([q; v], a state read) is updated in a periodic discrete event.
+    """
+
+    def __init__(self, q0, qf, move_time: float, control_period: float):
+        super().__init__()
+        self._q0 = np.asarray(q0, dtype=float)
+        self._dq = np.asarray(qf, dtype=float) - self._q0
+        self._T = float(move_time)
+        self.step_times_us: list[float] = []
+        n = len(self._q0)
+        self._index = self.DeclareDiscreteState(BasicVector(np.r_[self._q0, np.zeros(n)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=control_period, offset_sec=0.0, update=self._update)
+        self.DeclareStateOutputPort("desired_state", self._index)
+
+    def _update(self, context, discrete_state):
+        t0 = time.perf_counter()
+        s = min(max(context.get_time() / self._T, 0.0), 1.0)
+        pos = 10 * s**3 - 15 * s**4 + 6 * s**5
+        vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / self._T
+        discrete_state.get_mutable_vector(self._index).SetFromVector(np.r_[self._q0 + pos * self._dq, vel * self._dq])
+        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
