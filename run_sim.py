@@ -3,12 +3,15 @@
 Usage:
   python run_sim.py [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
                     [--json PATH] [--plots DIR] [--meshcat] [--record PATH.html]
+  python run_sim.py [SCENARIO] --compare [--plots DIR] [--json PATH]
   python run_sim.py --list
 
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
 the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
 browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. The metrics are
-printed and, with --json, written to a file.
+printed and, with --json, written to a file. --compare runs hold, quintic, t_apf and vp_apf on the
+scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and 14 into --plots
+(default out/).
 
 Exit codes: 0 success, 2 bad input (one line on stderr naming the problem).
 """
@@ -35,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", type=Path, help="write plots into this folder")
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat on localhost, wait for Ctrl-C")
     p.add_argument("--record", type=Path, help="save a self-contained HTML replay of the run")
+    p.add_argument("--compare", action="store_true",
+                   help="run every method on the scenario, print the Table 2 comparison, write the figures")
     p.add_argument("--list", action="store_true", help="list the built-in scenarios and methods")
     return p
 
@@ -96,6 +101,48 @@ def run_single(args) -> int:
     return 0
 
 
+COMPARE_METHODS = ("hold", "quintic", "t_apf", "vp_apf")
+COLUMNS = ("method", "wall_time_s", "iterations", "min_distance_m", "final_distance_m", "goal_error_m",
+           "collided", "safety_violated", "reached")
+
+
+def _cell(v):
+    if isinstance(v, dict):
+        return "/".join(_cell(x) for x in v.values())
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    return str(v)
+
+
+def markdown_table(rows, columns=COLUMNS) -> str:
+    head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
+    return head + "".join("| " + " | ".join(_cell(r[c]) for c in columns) + " |\n" for r in rows)
+
+
+def run_compare(args) -> int:
+    """Every method on one scenario: Table 2 in our terms and Figures 7, 9, 10, 11, 14."""
+    from diagrams.plots import plot_compare, trace
+    from diagrams.simulation import build_simulation
+    base = _scenario(args)
+    name = base.description or "custom"
+    rows, traces = [], {}
+    for method in COMPARE_METHODS:
+        sc = _scenario(args)
+        sc.method = method
+        sim = build_simulation(sc)
+        rows.append(sim.run())
+        traces[method] = trace(sim)
+    print(f"scenario {name}: goal error and reached are left/right; distances in m, wall time in s")
+    print(markdown_table(rows))
+    if args.json:
+        _write_json(args.json, {"scenario": name, "runs": rows})
+    for f in plot_compare(traces, args.plots or Path("out"), name):
+        print(f"wrote {f}")
+    return 0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -105,7 +152,7 @@ def main(argv=None) -> int:
             return 0
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration must be positive, got {args.duration}")
-        return run_single(args)
+        return run_compare(args) if args.compare else run_single(args)
     except ScenarioError as e:
         return _fail(str(e))
     except KeyboardInterrupt:

@@ -9,7 +9,8 @@ and computes everything in one periodic discrete update (never in an output call
 Per step it does, for both arms at once: one SceneGraph signed-distance query with `max_distance =
 d + p1` (only left-vs-right pairs survive the station's filters), one kinematics update of a scratch
 plant context made once here, two end-effector Jacobians and, while a pair is inside the influence
-distance, one Jacobian at each arm's closest point. Subclasses give the law: `_arm_velocity`.
+distance, one Jacobian per witness point of each pair inside it. Subclasses give the law:
+`_attraction`, `_repulsion`, `_finish`.
 """
 
 from __future__ import annotations
@@ -50,10 +51,13 @@ class ApfLawBase(LeafSystem):
         control_period: [s] of the discrete update.
         goal_tolerance: [m].
         q0: the plant's initial positions (the initial desired state).
+        all_pairs: repel at the witness points of every left-right pair inside the influence distance
+            (each link's closest point, as Figure 4 draws repulsion at several joints); False uses only
+            the single closest pair (Eq 19's p_j), whose switching between links makes the command jump.
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, scene_graph_inspector=None):
+                 goal_tolerance, q0, all_pairs: bool = True):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -65,13 +69,12 @@ class ApfLawBase(LeafSystem):
         self._p1 = float(influence_distance)
         self._dt = float(control_period)
         self._tol = float(goal_tolerance)
+        self._all_pairs = bool(all_pairs)
         self._zero3 = np.zeros(3)
         self._q_lower = np.full(self._nq, -np.inf)
         self._q_upper = np.full(self._nq, np.inf)
-        self._v_limit = np.full(self._nv, np.inf)
         for a in self._arms:
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-            self._v_limit[a.v_indices] = a.v_limit
         # Geometry id -> (arm index, body frame, X_BG); filled lazily from the first query's inspector.
         self._geometry = None
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
@@ -98,34 +101,20 @@ class ApfLawBase(LeafSystem):
             out[gid] = (self._body_to_arm[body.index()], body.body_frame(), inspector.GetPoseInFrame(gid))
         return out
 
-    def closest_pair(self, query):
-        """The pair of least signed distance within d + p1, or None: (distance, per-arm witnesses).
-
-        Returns (distance, [(frame, p_BC, p_WC, n_W) for left, right]) where n_W is the unit direction
-        that increases the distance when that arm's witness moves along it.
-        """
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
-        if not pairs:
-            return None
-        best = min(pairs, key=_distance)
-        if self._geometry is None:
-            self._geometry = self._build_geometry_map(query.inspector())
-        arm_a, frame_a, X_BGa = self._geometry[best.id_A]
-        arm_b, frame_b, X_BGb = self._geometry[best.id_B]
-        p_BCa = X_BGa.multiply(best.p_ACa)
-        p_BCb = X_BGb.multiply(best.p_BCb)
-        n = np.asarray(best.nhat_BA_W)
-        p_WCa = query.GetPoseInWorld(best.id_A).multiply(best.p_ACa)
-        p_WCb = query.GetPoseInWorld(best.id_B).multiply(best.p_BCb)
-        if not np.all(np.isfinite(n)):
-            # Touching shapes give a NaN normal: fall back to the line between the geometries' origins.
-            n = query.GetPoseInWorld(best.id_A).translation() - query.GetPoseInWorld(best.id_B).translation()
+    def _witnesses(self, query, pair):
+        """Per-arm witness of one pair: [(arm, frame, p_BC, p_WC, n_W)] for A and B, n_W the unit
+        direction along which that arm's witness moving increases the distance."""
+        arm_a, frame_a, X_BGa = self._geometry[pair.id_A]
+        arm_b, frame_b, X_BGb = self._geometry[pair.id_B]
+        X_WGa, X_WGb = query.GetPoseInWorld(pair.id_A), query.GetPoseInWorld(pair.id_B)
+        n = pair.nhat_BA_W
+        if not (np.isfinite(n[0]) and np.isfinite(n[1]) and np.isfinite(n[2])):
+            # Touching shapes give a NaN normal: use the line between the geometries' origins.
+            n = X_WGa.translation() - X_WGb.translation()
             nn = np.linalg.norm(n)
             n = n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])
-        witness = [None, None]
-        witness[arm_a] = (frame_a, p_BCa, p_WCa, n)
-        witness[arm_b] = (frame_b, p_BCb, p_WCb, -n)
-        return best.distance, witness
+        return ((arm_a, frame_a, X_BGa.multiply(pair.p_ACa), X_WGa.multiply(pair.p_ACa), n),
+                (arm_b, frame_b, X_BGb.multiply(pair.p_BCb), X_WGb.multiply(pair.p_BCb), -n))
 
     # -- the update -------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
@@ -136,35 +125,44 @@ class ApfLawBase(LeafSystem):
         q = x[:self._nq]
         plant, ctx = self._plant, self._ctx
         plant.SetPositions(ctx, q)
-        found = self.closest_pair(query)
-        distance = found[0] if found else np.inf
-        rho = distance - self._d
         tel = self._telemetry
         tel[:] = 0.0
-        tel[0], tel[1] = distance, rho
-        qdot = np.zeros(self._nv)
+        # Only left-vs-right pairs within the influence distance come back (station filters + max_distance).
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
+        if pairs and self._geometry is None:
+            self._geometry = self._build_geometry_map(query.inspector())
+        closest = min(pairs, key=_distance) if pairs else None
+        tel[0] = closest.distance if closest is not None else np.inf
+        tel[1] = tel[0] - self._d
+        qd, en, repulsing = [None, None], [0.0, 0.0], [False, False]
         for k, arm in enumerate(self._arms):
-            p_E = arm.ee_frame.CalcPoseInWorld(ctx).translation()
-            e = goals[k] - p_E
+            e = goals[k] - arm.ee_frame.CalcPoseInWorld(ctx).translation()
+            en[k] = float(np.linalg.norm(e))
             J_E = plant.CalcJacobianTranslationalVelocity(
                 ctx, JacobianWrtVariable.kV, arm.ee_frame, self._zero3, self._world, self._world)[:, arm.v_indices]
-            rep = None
-            if found is not None and rho <= self._p1:
-                frame, p_BC, p_WC, n = found[1][k]
-                J_m = plant.CalcJacobianTranslationalVelocity(
-                    ctx, JacobianWrtVariable.kV, frame, p_BC, self._world, self._world)[:, arm.v_indices]
-                rep = (J_m, n)
-                tel[2 + 3 * k:5 + 3 * k] = p_WC
-            qd, v_att, v_rep, mode = self._arm_velocity(k, e, J_E, rho, rep)
-            qdot[arm.v_indices] = qd
+            qd[k], v_att = self._attraction(k, e, en[k], J_E)
             tel[8 + 3 * k:11 + 3 * k] = v_att
-            tel[14 + 3 * k:17 + 3 * k] = v_rep
-            tel[20 + k] = mode
-            tel[22 + k] = np.linalg.norm(e)
-        # Joint velocity limits (direction kept), then position limits.
-        scale = np.max(np.abs(qdot) / self._v_limit)
-        if scale > 1.0:
-            qdot /= scale
+            tel[22 + k] = en[k]
+        for pair in (pairs if self._all_pairs else ([closest] if closest is not None else [])):
+            rho = pair.distance - self._d
+            if rho > self._p1:
+                continue
+            for k, frame, p_BC, p_WC, n in self._witnesses(query, pair):
+                J_m = plant.CalcJacobianTranslationalVelocity(
+                    ctx, JacobianWrtVariable.kV, frame, p_BC, self._world, self._world)[:, self._arms[k].v_indices]
+                dq, v_rep = self._repulsion(k, en[k], rho, J_m, n)
+                qd[k] = qd[k] + dq
+                repulsing[k] = True
+                if pair is closest:
+                    tel[2 + 3 * k:5 + 3 * k] = p_WC
+                    tel[14 + 3 * k:17 + 3 * k] = v_rep
+        qdot = np.empty(self._nv)
+        for k, arm in enumerate(self._arms):
+            qk, tel[20 + k] = self._finish(k, qd[k], en[k], repulsing[k], context)
+            # Joint velocity limits, per arm, direction kept.
+            scale = np.max(np.abs(qk) / arm.v_limit)
+            qdot[arm.v_indices] = qk / scale if scale > 1.0 else qk
+        # Integrate into the desired state, within the position limits.
         desired = discrete_state.get_mutable_vector(self._desired_index).get_mutable_value()
         q_des = desired[:self._nq]
         q_new = np.clip(q_des + qdot * self._dt, self._q_lower, self._q_upper)
@@ -173,11 +171,21 @@ class ApfLawBase(LeafSystem):
         discrete_state.get_mutable_vector(self._telemetry_index).SetFromVector(tel)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
-    def _arm_velocity(self, k, e, J_E, rho, rep):
-        """Joint velocity of arm k. Args: goal error e = p_goal − p_E, J_E (3×6), clearance ρ and
-        rep = (J_m, n) at the arm's closest point (None outside the influence distance).
-        Returns (q̇ (6), v_att (3), v_rep (3), mode)."""
+    # -- the law (subclasses) ---------------------------------------------------------------------
+    def _attraction(self, k, e, en, J_E):
+        """Joint velocity (6) and Cartesian attraction (3) of arm k for goal error e (‖e‖ = en)."""
         raise NotImplementedError
+
+    def _repulsion(self, k, en, rho, J_m, n):
+        """Joint velocity (6) and Cartesian repulsion (3) of arm k from one pair of clearance rho,
+        with J_m (3×6) at the arm's witness point and n the unit direction away from the other arm."""
+        raise NotImplementedError
+
+    def _finish(self, k, qd, en, repulsing, context):
+        """Final joint velocity of arm k and its telemetry mode."""
+        if en < self._tol:
+            return qd, MODE_REACHED
+        return qd, MODE_REPULSING if repulsing else MODE_FREE
 
 
 def _distance(pair) -> float:

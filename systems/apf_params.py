@@ -32,12 +32,17 @@ class VpApfParams:
         eta: η [m^(3−n)/s], repulsion speed coefficient (Eq 19–20; Algorithm 2 uses 1/600).
         n: exponent of the goal-distance factor ‖e‖^n (Eq 15–17) [-].
         p1: p_1 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 19).
+        goal_factor_cap: [m], the goal distance in Eq 20 is min(‖e‖, cap). Algorithm 2 uses the
+            saturated attraction step lf0 = min(‖e‖, p0) there, so the default is p0's 0.05; `.inf`
+            gives Eq 20 as printed (a repulsion that grows without bound with the distance to the goal).
         damping: λ [m], damping of the least-squares Jacobian inverse (Eq 21–22): J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹.
         stall_speed: [rad/s], ‖q̇‖ below which an arm away from its goal counts as stuck (Algorithm 1's
             `norm(dq) < 0.002` per iteration).
         disturbance_speed: [rad/s], size of the random joint-speed disturbance added to joints 1–3 of a
             stuck arm (Algorithm 1's `0.001*ones(3,1)` per iteration; 0.2 rad/s × 5 ms = 0.001 rad).
         clearance_floor: [m], smallest ρ used in Eq 20 (keeps the repulsion finite at or inside d).
+        all_pairs: repel at every left-right pair inside p1 (each link's closest point, Figure 4);
+            false: only at the single closest pair (Eq 19's p_j).
     """
 
     zeta: float = 6.0
@@ -45,14 +50,16 @@ class VpApfParams:
     eta: float = 1.0 / 600.0
     n: float = 2.0
     p1: float = 0.1
+    goal_factor_cap: float = 0.05
     damping: float = 0.05
     stall_speed: float = 0.02
     disturbance_speed: float = 0.2
     clearance_floor: float = 0.002
+    all_pairs: bool = True
 
     def validate(self, prefix: str = "vp_apf") -> None:
         _check(self, prefix, nonneg=("eta", "n", "damping", "stall_speed", "disturbance_speed"),
-               positive=("zeta", "p0", "p1", "clearance_floor"))
+               positive=("zeta", "p0", "p1", "goal_factor_cap", "clearance_floor"))
 
 
 @dataclass
@@ -65,6 +72,7 @@ class TApfParams:
         p1: d_0 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 11).
         transpose_gain: k [rad²/m²], q̇ = k (J_Eᵀ F_a + J_mᵀ F_r).
         clearance_floor: [m], smallest ρ used in Eq 12.
+        all_pairs: as for VP-APF.
     """
 
     zeta: float = 6.0
@@ -72,6 +80,7 @@ class TApfParams:
     p1: float = 0.1
     transpose_gain: float = 1.0
     clearance_floor: float = 0.002
+    all_pairs: bool = True
 
     def validate(self, prefix: str = "t_apf") -> None:
         _check(self, prefix, nonneg=("eta",), positive=("zeta", "p1", "transpose_gain", "clearance_floor"))

@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from systems.apf_common import MODE_FREE, MODE_REACHED, MODE_REPULSING, ApfLawBase
+from systems.apf_common import ApfLawBase
 from systems.apf_params import TApfParams
 
 
 class TApfController(ApfLawBase):
-    """The paper's baseline, with the same ports, geometry and clearance as `VpApfController`.
+    """The paper's baseline, with the same ports, geometry, pairs and clearance as `VpApfController`.
 
       Eq 10: F_a = ζ (p_goal − p_E)                      (proportional, not saturated)
       Eq 12: F_r = η (1/ρ − 1/p1) (1/ρ²) n̂,  ρ ≤ p1      (no goal-distance factor)
-      Khatib: q̇ = k (J_Eᵀ F_a + J_mᵀ F_r)                (transpose, not inverse; no disturbance)
+      Khatib: q̇ = k (J_Eᵀ F_a + Σ_pairs J_mᵀ F_r)        (transpose, not inverse; no disturbance)
 
     The same joint velocity and position limits apply (ApfLawBase).
     """
@@ -19,21 +19,16 @@ class TApfController(ApfLawBase):
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
                  params: TApfParams):
         params.validate()
-        super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0)
+        super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
+                         all_pairs=params.all_pairs)
         self._params = params
 
-    def _arm_velocity(self, k, e, J_E, rho, rep):
+    def _attraction(self, k, e, en, J_E):
+        F_a = self._params.zeta * e                                        # Eq 10
+        return self._params.transpose_gain * (J_E.T @ F_a), F_a
+
+    def _repulsion(self, k, en, rho, J_m, n):
         P = self._params
-        F_a = P.zeta * e                                                   # Eq 10
-        qd = P.transpose_gain * (J_E.T @ F_a)
-        F_r = self._zero3
-        mode = MODE_FREE
-        if rep is not None:
-            J_m, n_hat = rep
-            r = max(rho, P.clearance_floor)
-            F_r = P.eta * (1.0 / r - 1.0 / P.p1) / (r * r) * n_hat         # Eq 12
-            qd = qd + P.transpose_gain * (J_m.T @ F_r)                    # Eq 14 through Jᵀ
-            mode = MODE_REPULSING
-        if (e @ e) < self._tol * self._tol:
-            mode = MODE_REACHED
-        return qd, F_a, F_r, mode
+        r = max(rho, P.clearance_floor)
+        F_r = P.eta * (1.0 / r - 1.0 / P.p1) / (r * r) * n                 # Eq 12
+        return P.transpose_gain * (J_m.T @ F_r), F_r                       # Eq 14 through Jᵀ
