@@ -42,13 +42,20 @@ class ArmHandles:
 
 
 def add_robot(plant, scenario: Scenario) -> list:
-    """Parse the scenario's robot into `plant` (not yet finalized); returns the model instances."""
+    """Parse the scenario's robot into `plant` (not yet finalized); returns the model instances.
+
+    `scenario.robot` is a URL (package://vp_apf_dual_arm/... is ours) or a file path; a package.xml
+    beside the file (as `models.generate --out DIR` writes) is registered too."""
     parser = Parser(plant)
     parser.package_map().AddPackageXml(str(PACKAGE_XML))
     try:
         if "://" in scenario.robot:
             return parser.AddModelsFromUrl(scenario.robot)
-        return parser.AddModels(scenario.robot)
+        path = Path(scenario.robot).expanduser()
+        own = path.parent / "package.xml"  # a generated package of the user's own robot
+        if own.is_file() and own.resolve() != PACKAGE_XML.resolve():
+            parser.package_map().AddPackageXml(str(own))
+        return parser.AddModels(str(path))
     except Exception as e:
         raise ScenarioError(f"cannot load robot {scenario.robot!r}: {str(e).splitlines()[0]}") from None
 

@@ -1,0 +1,69 @@
+"""Every built-in scenario with every method: a short smoke run, then the issue's acceptance checks on
+full runs (these are what the README's comparison tables report)."""
+
+import unittest
+
+import numpy as np
+
+from diagrams.scenario import METHODS, builtin_scenarios, load_scenario
+from diagrams.simulation import build_simulation, simulator_config
+
+
+def run(name, method, **overrides):
+    sc = load_scenario(name)
+    sc.method = method
+    for k, v in overrides.items():
+        setattr(sc, k, v)
+    sim = build_simulation(sc)
+    return sim, sim.run()
+
+
+class TestScenarios(unittest.TestCase):
+    def test_every_scenario_file_loads_and_runs_briefly(self):
+        self.assertIn("paper", builtin_scenarios())
+        self.assertIn("crossing", builtin_scenarios())
+        for name in builtin_scenarios():
+            for method in METHODS:
+                with self.subTest(name, method=method):
+                    _, m = run(name, method, duration=0.3)
+                    self.assertTrue(np.isfinite(m["min_distance_m"]))
+                    self.assertFalse(m["collided"])
+
+    def test_paper_quintic_violates_the_safety_distance(self):
+        _, m = run("paper", "quintic")
+        self.assertTrue(m["safety_violated"])
+        self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
+
+    def test_crossing_quintic_collides(self):
+        _, m = run("crossing", "quintic")
+        self.assertTrue(m["collided"])
+
+    def test_vp_apf_is_safe_on_both_and_reaches_on_crossing(self):
+        for name in ("paper", "crossing"):
+            with self.subTest(name):
+                _, m = run(name, "vp_apf")
+                self.assertFalse(m["collided"])
+                self.assertFalse(m["safety_violated"])
+                if name == "crossing":
+                    self.assertTrue(m["reached"]["left"] and m["reached"]["right"], m["goal_error_m"])
+                    self.assertLess(max(m["goal_error_m"].values()), m["goal_tolerance_m"])
+
+    def test_explicit_euler_matches_rk3_within_tolerance(self):
+        """The integrator only carries the PIDs' error integral. The plant is discrete, so between two
+        plant steps that integral's derivative is constant and explicit Euler at the plant step is
+        exact: with an integral gain on, it matches error-controlled RK3 to 1e-9 rad."""
+        from pydrake.systems.analysis import ApplySimulatorConfig
+        traj = []
+        for scheme in ("explicit_euler", "runge_kutta3"):
+            sc = load_scenario("crossing")
+            sc.duration = 2.0
+            sc.pid.ki_ratio = 2.0
+            sim = build_simulation(sc)
+            cfg = simulator_config(sc)
+            cfg.integration_scheme = scheme
+            if scheme != "explicit_euler":
+                cfg.use_error_control, cfg.accuracy = True, 1e-6
+            ApplySimulatorConfig(cfg, sim.simulator)
+            sim.run()
+            traj.append(sim.logs()["state"].data()[:12])
+        self.assertLess(np.abs(traj[0] - traj[1]).max(), 1e-9)

@@ -1,0 +1,195 @@
+"""VpApfController at the systems level: ports, hand-computed Eq 18–20, finiteness, reproducibility,
+SceneGraph closest points against the paper's segment distance, another D-H table."""
+
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from diagrams.scenario import Scenario, load_scenario
+from diagrams.simulation import build_simulation
+from models.dh import DualArmSpec, forward_kinematics, link_segment, paper_arm
+from models.generate import write_package
+from systems.apf_common import TELEMETRY, damped_pinv_apply
+from systems.capsule_distance import capsule_distance
+
+T = {name: i for i, name in enumerate(TELEMETRY)}
+
+
+def step_at(sim, q, goals=None):
+    """Run the law's discrete update once at plant positions q; returns (desired, telemetry)."""
+    root = sim.simulator.get_mutable_context()
+    plant = sim.station.plant
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q)
+    law = sim.controller
+    ctx = law.GetMyMutableContextFromRoot(root)
+    if goals is not None:
+        law.GetInputPort("goals").FixValue(ctx, np.asarray(goals, dtype=float).ravel())
+    values = law.EvalUniquePeriodicDiscreteUpdate(ctx)
+    return values.get_vector(0).CopyToVector(), values.get_vector(1).CopyToVector()
+
+
+class TestVpApfSystem(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.sim = build_simulation(load_scenario("paper"))  # method vp_apf by default
+
+    def test_ports(self):
+        law = self.sim.controller
+        self.assertEqual(law.GetInputPort("estimated_state").size(), 24)
+        self.assertTrue(law.HasInputPort("query_object"))
+        self.assertEqual(law.GetInputPort("goals").size(), 6)
+        self.assertEqual(law.GetOutputPort("desired_state").size(), 24)
+        self.assertEqual(law.GetOutputPort("telemetry").size(), len(TELEMETRY))
+        self.assertEqual(law.num_input_ports(), 3)
+        self.assertEqual(law.num_output_ports(), 2)
+
+    def test_attraction_and_repulsion_match_eq_18_to_20_by_hand(self):
+        # Zero pose: the closest pair is the two link-1 capsules, surfaces 0.5 m apart along y.
+        sc = load_scenario("paper")
+        sc.safety_distance = 0.45  # so that rho = 0.05 lies inside p1 = 0.1
+        sim = build_simulation(sc)
+        P = sc.vp_apf
+        _, tel = step_at(sim, np.zeros(12))
+        self.assertAlmostEqual(tel[T["distance"]], 0.5, delta=1e-6)
+        rho = tel[T["distance"]] - sc.safety_distance
+        for side, goal, sign in (("left", sc.goal_left, 1.0), ("right", sc.goal_right, -1.0)):
+            p_E = np.array([0.0, sign * 1.25, 0.0])
+            e = np.asarray(goal) - p_E
+            en = np.linalg.norm(e)
+            v_att = P.zeta * P.p0 * e / en  # Eq 18, ‖e‖ ≥ p0
+            np.testing.assert_allclose(tel[[T[f"v_att_{side}_{c}"] for c in "xyz"]], v_att, atol=1e-9)
+            g = min(en, P.goal_factor_cap)
+            a = 1 / rho - 1 / P.p1
+            v_rep = P.eta * a * g**P.n / rho**2 + 0.5 * P.n * P.eta * a**2 * g ** (P.n - 1)  # Eq 20
+            # Eq 19: away from the other arm (+y for the left). Drake's normal is iterative (FCL): 1e-3.
+            np.testing.assert_allclose(tel[[T[f"v_rep_{side}_{c}"] for c in "xyz"]], [0, sign * v_rep, 0],
+                                       atol=1e-3 * v_rep)
+
+    def test_joint_velocity_is_eq_21_to_23(self):
+        sc = load_scenario("paper")
+        sc.safety_distance = 0.45
+        sc.vp_apf.all_pairs = False
+        sim = build_simulation(sc)
+        q = np.zeros(12)
+        desired, tel = step_at(sim, q)
+        plant = sim.station.plant
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, q)
+        from pydrake.multibody.tree import JacobianWrtVariable
+        W = plant.world_frame()
+        for k, arm in enumerate(sim.station.arms):
+            J_E = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, arm.ee_frame, np.zeros(3), W, W)
+            p_m = tel[[T[f"p_{arm.name}_m_{c}"] for c in "xyz"]]
+            body = plant.GetBodyByName("link1", arm.instance)
+            p_Bm = body.body_frame().CalcPoseInWorld(ctx).inverse().multiply(p_m)
+            J_m = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, body.body_frame(), p_Bm, W, W)
+            v_att = tel[[T[f"v_att_{arm.name}_{c}"] for c in "xyz"]]
+            v_rep = tel[[T[f"v_rep_{arm.name}_{c}"] for c in "xyz"]]
+            qd = (damped_pinv_apply(J_E[:, arm.v_indices], v_att, sc.vp_apf.damping)
+                  + damped_pinv_apply(J_m[:, arm.v_indices], v_rep, sc.vp_apf.damping))
+            scale = max(1.0, np.max(np.abs(qd) / arm.v_limit))
+            np.testing.assert_allclose(desired[12 + arm.v_indices], qd / scale, atol=1e-9)
+            np.testing.assert_allclose(desired[arm.q_indices], qd / scale * sc.control_period, atol=1e-12)
+
+    def test_output_is_finite_for_every_input_it_can_meet(self):
+        rng = np.random.default_rng(3)
+        cases = {"zero pose (singular)": np.zeros(12)}
+        # Penetration: the right arm folded onto the left one's workspace.
+        q = np.zeros(12)
+        q[6:12] = [np.pi - 0.2, 0, 0, 0, 0, 0]  # right arm swung over to the left
+        cases["penetration"] = q
+        for i in range(30):
+            cases[f"random {i}"] = rng.uniform(-2.9, 2.9, 12)
+        for name, q in cases.items():
+            for goals in (None, [[0.0, -0.6, 0.0], [0.0, 0.6, 0.0]],  # goals on the other arm
+                          [[0.0, 1.25, 0.0], [0.0, -1.25, 0.0]]):     # goals where the arms already are
+                with self.subTest(name, goals=goals):
+                    desired, tel = step_at(self.sim, q, goals)
+                    self.assertTrue(np.all(np.isfinite(desired)), desired)
+                    self.assertTrue(np.all(np.isfinite(tel[2:])), tel)
+
+    def test_touching_shapes_with_nan_normal_give_finite_witnesses(self):
+        from pydrake.geometry import SignedDistancePair
+        law = self.sim.controller
+        root = self.sim.simulator.get_mutable_context()
+        sg = self.sim.station.scene_graph
+        query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(root))
+        pair = query.ComputeSignedDistancePairwiseClosestPoints(np.inf)[0]
+        law._geometry = law._build_geometry_map(query.inspector())
+        touching = SignedDistancePair(id_A=pair.id_A, id_B=pair.id_B, p_ACa=pair.p_ACa, p_BCb=pair.p_BCb,
+                                      distance=0.0, nhat_BA_W=np.full(3, np.nan))
+        self.assertTrue(np.all(np.isnan(touching.nhat_BA_W)))
+        for k, frame, p_BC, p_WC, n in law._witnesses(query, touching):
+            self.assertTrue(np.all(np.isfinite(n)))
+            self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
+
+    def test_damped_inverse_is_finite_at_and_near_singular_poses(self):
+        J = np.zeros((3, 6))
+        self.assertTrue(np.all(damped_pinv_apply(J, np.ones(3), 0.05) == 0))
+        J = np.array([[1.0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0], [0, 0, 1e-12, 0, 0, 0]])
+        out = damped_pinv_apply(J, np.array([0.0, 1.0, 1.0]), 0.05)
+        self.assertTrue(np.all(np.isfinite(out)))
+        self.assertLess(np.abs(out).max(), 1.0 / 0.05)  # bounded by 1/(2λ) per unit speed, with margin
+
+    def test_scene_graph_closest_distance_matches_the_papers_segment_distance(self):
+        spec = DualArmSpec()
+        rng = np.random.default_rng(5)
+        checked = 0
+        for _ in range(60):
+            q = rng.uniform(-2.0, 2.0, 12)
+            _, tel = step_at(self.sim, q)
+            if not np.isfinite(tel[T["distance"]]):
+                continue  # farther apart than d + p1: SceneGraph reports nothing
+            segs = {}
+            for arm in self.sim.station.arms:
+                poses = forward_kinematics(spec.arm, q[arm.q_indices], spec.X_RB(arm.name))
+                segs[arm.name] = [tuple((poses[i - 1] @ np.r_[p, 1.0])[:3] for p in link_segment(spec.arm, i))
+                                  for i in (1, 3, 5, 6)]
+            r = spec.arm.capsule_radius
+            ours = min(capsule_distance(A, B, r, C, D, r)[0] for A, B in segs["left"] for C, D in segs["right"])
+            # Drake's capsule distance is at most 5e-4 m above the exact value (tests/test_capsule_distance.py).
+            self.assertLessEqual(ours, tel[T["distance"]] + 1e-9)
+            self.assertAlmostEqual(ours, tel[T["distance"]], delta=5e-4)
+            checked += 1
+        self.assertGreater(checked, 5)
+
+
+class TestClosedLoop(unittest.TestCase):
+    def test_same_seed_same_trajectory(self):
+        runs = []
+        for _ in range(2):
+            sc = load_scenario("crossing")
+            sc.duration, sc.seed = 1.0, 11
+            sim = build_simulation(sc)
+            sim.run()
+            runs.append(sim.logs()["state"].data())
+        np.testing.assert_array_equal(runs[0], runs[1])
+
+    def test_disturbance_is_seeded_and_fires_when_stuck(self):
+        # Goals behind the other arm's shoulder keep both arms pressed together: a local minimum.
+        traj = {}
+        for seed in (1, 1, 2):
+            sc = Scenario(description="stuck", method="vp_apf", duration=1.0, seed=seed,
+                          goal_left=[0.2, -0.3, -0.3], goal_right=[0.2, 0.3, -0.3], safety_distance=0.3)
+            sc.vp_apf.stall_speed = 10.0  # every update counts as stalled: the disturbance fires each time
+            sim = build_simulation(sc)
+            sim.run()
+            modes = sim.logs()["telemetry"].data()[T["mode_left"]]
+            self.assertTrue(np.any(modes == 2.0))
+            traj.setdefault(seed, []).append(sim.logs()["state"].data())
+        np.testing.assert_array_equal(traj[1][0], traj[1][1])
+        self.assertGreater(np.abs(traj[1][0] - traj[2][0]).max(), 1e-6)
+
+    def test_a_pair_of_arms_from_another_dh_table(self):
+        with tempfile.TemporaryDirectory() as d:
+            spec = DualArmSpec(arm=paper_arm(d2=0.25, d4=0.35, d6=0.22, tool=0.12, capsule_radius=0.04),
+                               shoulder_offset=0.35)
+            write_package(Path(d), spec, package="other_dual_arm")
+            sc = Scenario(description="other", robot=str(Path(d) / "dual_arm.dmd.yaml"), duration=6.0,
+                          goal_left=[0.5, 0.35, -0.3], goal_right=[0.5, -0.35, -0.3], safety_distance=0.1)
+            m = build_simulation(sc).run()
+        self.assertFalse(m["collided"])
+        self.assertFalse(m["safety_violated"])
+        self.assertTrue(m["reached"]["left"] and m["reached"]["right"], m["goal_error_m"])
