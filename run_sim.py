@@ -112,7 +112,7 @@ def _cell(v):
     if isinstance(v, bool):
         return "yes" if v else "no"
     if isinstance(v, float):
-        return f"{v:.3f}"
+        return f"{v:.4f}"
     return str(v)
 
 
