@@ -21,6 +21,9 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         hold = builder.AddNamedSystem("hold", ConstantVectorSource(np.r_[station.q0, np.zeros(nv)]))
         builder.Connect(hold.get_output_port(), station.desired_state_input)
         return None
+    if scenario.method == "diffik_qp":
+        from diagrams.diffik_qp import add_diffik_qp
+        return add_diffik_qp(builder, station, scenario)
     goals = np.array([scenario.goal_left, scenario.goal_right])
     if scenario.method == "quintic":
         qf = station.q0.copy()

@@ -67,6 +67,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "time_to_goal_s": time_to_goal,
         "iterations": iterations,
         "controller_step_us": step_us,
+        "qp_failure_steps": getattr(sim.controller, "qp_failure_steps", None),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),
     }

@@ -11,10 +11,10 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_load_typed
 
-from systems.apf_params import TApfParams, VpApfParams
+from systems.apf_params import DiffIkParams, TApfParams, VpApfParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
-METHODS = ("hold", "quintic", "t_apf", "vp_apf")
+METHODS = ("hold", "quintic", "t_apf", "vp_apf", "diffik_qp")
 
 
 class ScenarioError(ValueError):
@@ -53,11 +53,12 @@ class Scenario:
         control_period: [s], period of the controller's discrete update (paper: one iteration).
         duration: [s] of simulated time.
         time_step: [s], the MultibodyPlant's discrete step.
-        method: one of hold, quintic, t_apf, vp_apf.
+        method: one of hold, quintic, t_apf, vp_apf, diffik_qp.
         seed: seed of the random disturbance (Algorithm 1) and of anything else random.
         quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
         pid: joint PID gains.
         vp_apf, t_apf: parameters of the two potential-field laws.
+        diffik_qp: parameters of the QP peer (Drake's DifferentialInverseKinematicsSystem).
     """
 
     description: str = ""
@@ -80,6 +81,7 @@ class Scenario:
     pid: PidParams = field(default_factory=PidParams)
     vp_apf: VpApfParams = field(default_factory=VpApfParams)
     t_apf: TApfParams = field(default_factory=TApfParams)
+    diffik_qp: DiffIkParams = field(default_factory=DiffIkParams)
 
 
 def builtin_scenarios() -> list[str]:
@@ -134,7 +136,7 @@ def validate(s: Scenario) -> None:
     _positive("pid.bandwidth", s.pid.bandwidth)
     _positive("pid.damping_ratio", s.pid.damping_ratio)
     _positive("pid.ki_ratio", s.pid.ki_ratio, allow_zero=True)
-    for name in ("vp_apf", "t_apf"):
+    for name in ("vp_apf", "t_apf", "diffik_qp"):
         try:
             getattr(s, name).validate(prefix=name)
         except ValueError as e:

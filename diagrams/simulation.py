@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -15,6 +18,26 @@ from diagrams.controllers import add_controller
 from diagrams.metrics import compute_metrics
 from diagrams.scenario import Scenario, ScenarioError
 from diagrams.station import DualArmStation, add_dual_arm_station
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout():
+    """OSQP (inside DifferentialInverseKinematicsSystem) prints 'Polishing not needed ...' to the C
+    stdout on every solve; silence file descriptor 1 while simulating (Drake logs go to stderr)."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 def simulator_config(scenario: Scenario) -> SimulatorConfig:
@@ -74,10 +97,11 @@ class Simulation:
         duration = self.scenario.duration if duration is None else duration
         if self.visualizer is not None:
             self.visualizer.StartRecording(False)
-        self.simulator.Initialize()
-        t0 = time.perf_counter()
-        self.simulator.AdvanceTo(duration)
-        wall = time.perf_counter() - t0
+        with _quiet_c_stdout():
+            self.simulator.Initialize()
+            t0 = time.perf_counter()
+            self.simulator.AdvanceTo(duration)
+            wall = time.perf_counter() - t0
         if self.visualizer is not None:
             self.visualizer.StopRecording()
             self.visualizer.PublishRecording()

@@ -84,3 +84,27 @@ class TApfParams:
 
     def validate(self, prefix: str = "t_apf") -> None:
         _check(self, prefix, nonneg=("eta",), positive=("zeta", "p1", "transpose_gain", "clearance_floor"))
+
+
+@dataclass
+class DiffIkParams:
+    """The QP peer: Drake's DifferentialInverseKinematicsSystem (glue only; no law of ours).
+
+    Args:
+        p1: [m], influence distance above the safety distance d (CollisionConstraint's
+            influence_distance = d + p1, the APF laws' p1).
+        max_speed: [m/s], clamp on the end-effectors' desired translational speed (Vd_TG_limit); the
+            default equals VP-APF's saturated attraction ζ·p0.
+        k_vx: K_VX, desired velocity = K_VX (goal − current)/Δt before the clamp.
+        cartesian_qp_weight: weight of the end-effector least-squares cost.
+        posture_gain: joint-centering gain towards the start posture (nullspace).
+    """
+
+    p1: float = 0.1
+    max_speed: float = 0.3
+    k_vx: float = 1.0
+    cartesian_qp_weight: float = 1.0
+    posture_gain: float = 0.01
+
+    def validate(self, prefix: str = "diffik_qp") -> None:
+        _check(self, prefix, nonneg=("posture_gain",), positive=("p1", "max_speed", "k_vx", "cartesian_qp_weight"))

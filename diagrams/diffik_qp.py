@@ -1,0 +1,72 @@
+"""The QP peer, `diffik_qp`: Drake's own DifferentialInverseKinematicsSystem (pydrake 1.51) with a
+least-squares cost on both end-effectors' positions, joint centering, joint velocity limits and its
+CollisionConstraint through a SceneGraphCollisionChecker over both arms. Only glue is written here."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import DifferentialInverseKinematicsSystem as DiffIk
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.planning import DofMask, JointLimits, RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.systems.framework import BusValue
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, MatrixGain
+
+from diagrams.scenario import Scenario
+from diagrams.station import DualArmStation, add_robot, arm_handles, filter_all_but_inter_arm_pairs, selection
+from systems.diffik_integrator import DiffIkIntegrator
+
+POSITION_ONLY = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])  # [rotation; translation] mask
+
+
+def make_collision_checker(scenario: Scenario):
+    """A SceneGraphCollisionChecker over both arms, with the station's filters (left-vs-right only)."""
+    rb = RobotDiagramBuilder(time_step=0.0)
+    add_robot(rb.plant(), scenario)
+    rb.plant().Finalize()
+    arms = arm_handles(rb.plant(), scenario)
+    filter_all_but_inter_arm_pairs(rb.plant(), rb.scene_graph(), arms)
+    model = rb.Build()
+    return SceneGraphCollisionChecker(model=model, robot_model_instances=[a.instance for a in arms],
+                                      edge_step_size=0.05, env_collision_padding=0.0, self_collision_padding=0.0), arms
+
+
+def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffIkIntegrator:
+    P = scenario.diffik_qp
+    checker, arms = make_collision_checker(scenario)
+    plant = checker.plant()
+    ee = {f"{plant.GetModelInstanceName(a.instance)}::{scenario.ee_frame}": a for a in arms}
+    masks = {name: POSITION_ONLY for name in ee}
+    recipe = DiffIk.Recipe()
+    recipe.AddIngredient(DiffIk.LeastSquaresCost(DiffIk.LeastSquaresCost.Config(
+        cartesian_qp_weight=P.cartesian_qp_weight, cartesian_axis_masks=masks)))
+    recipe.AddIngredient(DiffIk.JointCenteringCost(DiffIk.JointCenteringCost.Config(
+        posture_gain=P.posture_gain, cartesian_axis_masks=masks)))
+    recipe.AddIngredient(DiffIk.CollisionConstraint(DiffIk.CollisionConstraint.Config(
+        safety_distance=scenario.safety_distance, influence_distance=scenario.safety_distance + P.p1)))
+    recipe.AddIngredient(DiffIk.JointVelocityLimitConstraint(DiffIk.JointVelocityLimitConstraint.Config(),
+                                                             JointLimits(plant)))
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    dik = builder.AddNamedSystem("diffik_qp_solver", DiffIk(
+        recipe, "world", checker, DofMask(nv, True), scenario.control_period, P.k_vx,
+        SpatialVelocity(np.full(3, 10.0), np.full(3, P.max_speed))))
+    bus = BusValue()
+    for name, goal in zip(ee, (scenario.goal_left, scenario.goal_right)):
+        bus.Set(name, AbstractValue.Make(RigidTransform(np.asarray(goal, dtype=float))))
+    goals = builder.AddNamedSystem("diffik_qp_goals", ConstantValueSource(AbstractValue.Make(bus)))
+    posture = builder.AddNamedSystem("diffik_qp_posture", ConstantVectorSource(station.q0))
+    positions = builder.AddNamedSystem("diffik_qp_positions", MatrixGain(selection(np.arange(nq), nq + nv)))
+    builder.Connect(station.state_output, positions.get_input_port())
+    builder.Connect(positions.get_output_port(), dik.get_input_port_position())
+    builder.Connect(posture.get_output_port(), dik.get_input_port_nominal_posture())
+    builder.Connect(goals.get_output_port(), dik.get_input_port_desired_cartesian_poses())
+    lower = np.concatenate([a.q_lower for a in station.arms])
+    upper = np.concatenate([a.q_upper for a in station.arms])
+    order = np.concatenate([a.q_indices for a in station.arms])
+    q_lower, q_upper = np.empty(nq), np.empty(nq)
+    q_lower[order], q_upper[order] = lower, upper
+    glue = builder.AddNamedSystem("diffik_qp", DiffIkIntegrator(station.q0, q_lower, q_upper, scenario.control_period))
+    builder.Connect(dik.get_output_port_commanded_velocity(), glue.get_input_port())
+    builder.Connect(glue.get_output_port(), station.desired_state_input)
+    return glue

@@ -1,0 +1,45 @@
+"""DiffIkIntegrator: the glue that samples Drake's DifferentialInverseKinematicsSystem once per control
+period and integrates its velocity into the PIDs' desired state, as the APF laws do."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class DiffIkIntegrator(LeafSystem):
+    """Inputs: `commanded_velocity` (nv, from DifferentialInverseKinematicsSystem). Output:
+    `desired_state` ([q; v], a state read). In each periodic discrete update the commanded velocity
+    is evaluated (this is where the QP is solved: once per period, never per integrator stage) and
+    q_des ← clip(q_des + v Δt, limits).
+
+    Drake's system outputs zero velocity when its QP fails; such steps are counted in
+    `qp_failure_steps` (an exactly zero command from a successful solve does not occur in practice).
+    """
+
+    def __init__(self, q0, q_lower, q_upper, control_period: float):
+        super().__init__()
+        self._q_lower, self._q_upper = np.asarray(q_lower), np.asarray(q_upper)
+        self._dt = float(control_period)
+        n = len(q0)
+        self._nq = n
+        self._v_port = self.DeclareVectorInputPort("commanded_velocity", n)
+        self._index = self.DeclareDiscreteState(BasicVector(np.r_[np.asarray(q0, dtype=float), np.zeros(n)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
+        self.DeclareStateOutputPort("desired_state", self._index)
+        self.step_times_us: list[float] = []
+        self.qp_failure_steps = 0
+
+    def _update(self, context, discrete_state):
+        t0 = time.perf_counter()
+        v = self._v_port.Eval(context)
+        if not np.any(v):
+            self.qp_failure_steps += 1
+        desired = discrete_state.get_mutable_vector(self._index).get_mutable_value()
+        q_des = desired[:self._nq]
+        q_new = np.clip(q_des + v * self._dt, self._q_lower, self._q_upper)
+        desired[self._nq:] = (q_new - q_des) / self._dt
+        desired[:self._nq] = q_new
+        self.step_times_us.append((time.perf_counter() - t0) * 1e6)

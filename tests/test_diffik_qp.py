@@ -1,0 +1,29 @@
+"""The QP peer: Drake's DifferentialInverseKinematicsSystem in the same station and scenarios."""
+
+import unittest
+
+from diagrams.scenario import load_scenario
+from diagrams.simulation import build_simulation
+
+
+class TestDiffIkQp(unittest.TestCase):
+    def test_keeps_clearance_on_crossing(self):
+        sc = load_scenario("crossing")
+        sc.method = "diffik_qp"
+        sim = build_simulation(sc)
+        m = sim.run()
+        self.assertFalse(m["collided"])
+        # Its constraint is a one-step linearisation at the measured state, and the PIDs lag the
+        # integrated reference: measured, it dips up to 7 mm below d. 1 cm is the stated tolerance.
+        self.assertGreater(m["min_distance_m"], sc.safety_distance - 0.01)
+        self.assertIsInstance(m["qp_failure_steps"], int)
+        self.assertIsNotNone(m["controller_step_us"])
+        # The QP is solved once per control period, in the glue's discrete update.
+        self.assertEqual(len(sim.controller.step_times_us), round(sc.duration / sc.control_period))
+
+    def test_uses_drakes_class(self):
+        from pydrake.multibody.inverse_kinematics import DifferentialInverseKinematicsSystem
+        sc = load_scenario("paper")
+        sc.method, sc.duration = "diffik_qp", 0.05
+        sim = build_simulation(sc)
+        self.assertIsInstance(sim.diagram.GetSubsystemByName("diffik_qp_solver"), DifferentialInverseKinematicsSystem)
