@@ -4,6 +4,7 @@ Usage:
   python run_sim.py [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
                     [--json PATH] [--plots DIR] [--meshcat] [--record PATH.html]
   python run_sim.py [SCENARIO] --compare [--plots DIR] [--json PATH]
+  python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--json PATH] [--plots DIR]
   python run_sim.py --list
 
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -143,7 +145,42 @@ def run_compare(args) -> int:
     return 0
 
 
+def _bench_parser() -> argparse.ArgumentParser:
+    from diagrams.bench import BENCH_METHODS
+    p = argparse.ArgumentParser(prog="run_sim.py bench", description="randomized dual-arm safety benchmark")
+    p.add_argument("--n", type=int, default=20, help="tasks per family (default 20)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
+    p.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS))
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    p.add_argument("--json", type=Path)
+    p.add_argument("--plots", type=Path)
+    return p
+
+
+def run_bench_cli(argv) -> int:
+    from diagrams import bench
+    args = _bench_parser().parse_args(argv)
+    if args.n < 1 or args.workers < 1 or not args.duration > 0:
+        raise ScenarioError("--n and --workers must be at least 1 and --duration positive")
+    result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration)
+    print(bench.markdown(result))
+    if args.json:
+        _write_json(args.json, result)
+        print(f"wrote {args.json}")
+    if args.plots:
+        for f in bench.plot(result, args.plots):
+            print(f"wrote {f}")
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        if argv[:1] == ["bench"]:
+            return run_bench_cli(argv[1:])
+    except ScenarioError as e:
+        return _fail(str(e))
     args = _parser().parse_args(argv)
     try:
         if args.list:

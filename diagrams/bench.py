@@ -1,0 +1,284 @@
+"""The randomized safety benchmark: seeded dual-arm tasks in three families, every method on every task.
+
+Families (each task is checked before it is used):
+  free        — both goal configurations hold together with clearance ≥ d (a sampled witness), and the
+                quintic's straight joint-space path to the IK goal keeps clearance ≥ d all along;
+  crossing    — the same witness exists, but that straight path collides (signed distance < 0);
+  conflicting — the goals are closer than d + 2r: at any configuration that reaches both, the two tool
+                capsules (radius r, ending at the goal points) are less than d apart, so no safe goal
+                configuration exists (a proof, not a search); both goals are reachable (IK).
+
+Every task is a pure function of (seed, family, index), so results do not depend on the worker count
+(timings aside).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import replace
+
+import numpy as np
+
+from diagrams.scenario import Scenario
+
+FAMILIES = ("free", "crossing", "conflicting")
+BENCH_METHODS = ("quintic", "t_apf", "vp_apf", "diffik_qp")
+SAFETY_DISTANCE = 0.05
+MARGIN = 0.02
+# End-effector workspace shared by both arms (robot frame): in front of the torso, around the midline.
+WORKSPACE = (np.array([0.25, -0.45, -0.5]), np.array([0.85, 0.45, 0.15]))
+
+
+class _Sampler:
+    """Plant, SceneGraph and IK for one worker process, built once."""
+
+    def __init__(self, base: Scenario):
+        from diagrams.feasibility import GoalFeasibility
+        self.base = base
+        self.f = GoalFeasibility(base)
+        self.plant, self.arms = self.f.plant, self.f.arms
+        self.ctx = self.f._plant_ctx
+        self.radius = _capsule_radius(self.f)
+
+    def ee(self, q):
+        self.plant.SetPositions(self.ctx, q)
+        return [a.ee_frame.CalcPoseInWorld(self.ctx).translation() for a in self.arms]
+
+    def random_config(self, rng, tries=2000):
+        """Joint angles with both end-effectors inside the shared workspace."""
+        lo = np.concatenate([a.q_lower for a in self.arms])
+        hi = np.concatenate([a.q_upper for a in self.arms])
+        for _ in range(tries):
+            q = rng.uniform(lo, hi)
+            if all(np.all(p >= WORKSPACE[0]) and np.all(p <= WORKSPACE[1]) for p in self.ee(q)):
+                return q
+        raise RuntimeError("no configuration found in the workspace")
+
+    def safe_config(self, rng, d):
+        while True:
+            q = self.random_config(rng)
+            if self.f.distance(q) >= d + MARGIN:
+                return q
+
+    def straight_path_min_distance(self, q0, q1, n=40):
+        s = np.linspace(0.0, 1.0, n)
+        return min(self.f.distance(q0 + (10 * u**3 - 15 * u**4 + 6 * u**5) * (q1 - q0)) for u in s)
+
+    def ik_goal(self, q0, goals, rng):
+        from diagrams.simulation import solve_goal_ik
+        q = q0.copy()
+        for arm, g in zip(self.arms, goals):
+            sol = solve_goal_ik(self.plant, arm, g, q0, rng)
+            if sol is None:
+                return None
+            q[arm.q_indices] = sol
+        return q
+
+
+def _capsule_radius(f) -> float:
+    from pydrake.geometry import Role
+    inspector = f.scene_graph.model_inspector()
+    for gid in inspector.GetAllGeometryIds(Role.kProximity):
+        return float(inspector.GetShape(gid).radius())
+    raise RuntimeError("robot has no collision geometry")
+
+
+def make_task(sampler: _Sampler, seed: int, family: str, index: int, max_tries: int = 400) -> dict:
+    """One checked task of `family`; deterministic in (seed, family, index)."""
+    rng = np.random.default_rng([seed, FAMILIES.index(family), index])
+    d = SAFETY_DISTANCE
+    nq = sampler.plant.num_positions()
+    for _ in range(max_tries):
+        q0 = sampler.safe_config(rng, d)
+        if family == "conflicting":
+            g_left = sampler.ee(sampler.random_config(rng))[0]
+            u = rng.normal(size=3)
+            gap = rng.uniform(0.3, 0.9) * (d + 2 * sampler.radius)  # < d + 2r: provably conflicting
+            g_right = g_left + gap * u / np.linalg.norm(u)
+            goals = [g_left, g_right]
+            if sampler.ik_goal(q0, goals, rng) is None:
+                continue  # a goal out of reach
+            witness = None
+        else:
+            witness = sampler.safe_config(rng, d)  # a safe goal configuration: feasibility witness
+            goals = sampler.ee(witness)
+            # The same IK (and generator) as the quintic's `check_goals`, so its path is the one checked.
+            q_ik = sampler.ik_goal(q0, goals, np.random.default_rng(sampler.base.seed))
+            if q_ik is None:
+                continue
+            m = sampler.straight_path_min_distance(q0, q_ik)
+            if family == "free" and m < d:
+                continue
+            if family == "crossing" and m >= 0.0:
+                continue
+        arms = sampler.arms
+        return {"family": family, "index": index, "safety_distance": d,
+                "q0_left": q0[arms[0].q_indices].tolist(), "q0_right": q0[arms[1].q_indices].tolist(),
+                "goal_left": np.asarray(goals[0]).tolist(), "goal_right": np.asarray(goals[1]).tolist(),
+                "witness": None if witness is None else witness.tolist(), "nq": nq}
+    raise RuntimeError(f"no {family} task found for index {index}")
+
+
+def task_scenario(base: Scenario, task: dict, method: str) -> Scenario:
+    return replace(base, description=f"bench_{task['family']}_{task['index']}", method=method,
+                   q0_left=task["q0_left"], q0_right=task["q0_right"], goal_left=task["goal_left"],
+                   goal_right=task["goal_right"], safety_distance=task["safety_distance"])
+
+
+def _record(sim, metrics: dict, task: dict) -> dict:
+    """Per-run record: the run's metrics plus path length, chatter and deadlock."""
+    from diagrams.metrics import ee_positions
+    logs = sim.logs()
+    plant = sim.station.plant
+    nq = plant.num_positions()
+    x = logs["state"].data()
+    t = logs["state"].sample_times()
+    dt = sim.scenario.control_period
+    ee = ee_positions(plant, sim.station.arms, x[:nq])
+    path = float(sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in ee.values()))
+    v = x[nq:]
+    jerk = np.diff(v, n=2, axis=1) / dt**2
+    chatter = float((jerk**2).sum() * dt)  # ∫ ‖joint jerk‖² dt [rad²/s⁵]
+    reached = metrics["reached"]["left"] and metrics["reached"]["right"]
+    last = t >= t[-1] - 1.0
+    moved = max(np.linalg.norm(p[last][-1] - p[last][0]) for p in ee.values())
+    ttg = metrics["time_to_goal_s"]
+    return {"family": task["family"], "index": task["index"], "method": metrics["method"],
+            "min_distance_m": metrics["min_distance_m"], "collided": metrics["collided"],
+            "safety_violated": metrics["safety_violated"], "reached": bool(reached),
+            "deadlock": bool(not reached and moved < 0.01),
+            "time_to_goal_s": max(ttg.values()) if reached and None not in ttg.values() else None,
+            "path_length_m": round(path, 6), "chatter": round(chatter, 3),
+            "qp_failure_steps": metrics["qp_failure_steps"], "controller_step_us": metrics["controller_step_us"],
+            "goal_error_m": metrics["goal_error_m"]}
+
+
+_SAMPLER = None
+
+
+def run_task(job) -> list[dict]:
+    """Worker: build the task (family, index) and run every method on it."""
+    global _SAMPLER
+    from diagrams.simulation import build_simulation
+    seed, family, index, methods, duration = job
+    base = Scenario(duration=duration)
+    if _SAMPLER is None:
+        _SAMPLER = _Sampler(base)
+    task = make_task(_SAMPLER, seed, family, index)
+    out = []
+    for method in methods:
+        sim = build_simulation(task_scenario(base, task, method), check_reach=method == "quintic")
+        out.append(_record(sim, sim.run(), task))
+    return out
+
+
+def _dist(values) -> dict | None:
+    a = np.asarray([v for v in values if v is not None], dtype=float)
+    if a.size == 0:
+        return None
+    return {"median": round(float(np.median(a)), 6), "p5": round(float(np.percentile(a, 5)), 6),
+            "p95": round(float(np.percentile(a, 95)), 6)}
+
+
+def summarize(records: list[dict], methods) -> dict:
+    out = {}
+    for m in methods:
+        out[m] = {}
+        for fam in FAMILIES:
+            rs = [r for r in records if r["method"] == m and r["family"] == fam]
+            if not rs:
+                continue
+            n = len(rs)
+            steps = [r["controller_step_us"] for r in rs if r["controller_step_us"]]
+            out[m][fam] = {
+                "n": n,
+                "collision_rate": sum(r["collided"] for r in rs) / n,
+                "safety_violation_rate": sum(r["safety_violated"] for r in rs) / n,
+                "reach_rate": sum(r["reached"] for r in rs) / n,
+                "deadlock_rate": sum(r["deadlock"] for r in rs) / n,
+                "min_distance_m": _dist(r["min_distance_m"] for r in rs),
+                "time_to_goal_s": _dist(r["time_to_goal_s"] for r in rs),
+                "path_length_m": _dist(r["path_length_m"] for r in rs),
+                "chatter": _dist(r["chatter"] for r in rs),
+                "qp_failure_steps": (sum(r["qp_failure_steps"] for r in rs) if m == "diffik_qp" else None),
+                "controller_step_us": ({"median": round(float(np.median([s["median"] for s in steps])), 2),
+                                        "p99": round(float(np.median([s["p99"] for s in steps])), 2)}
+                                       if steps else None),
+            }
+    return out
+
+
+def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True) -> dict:
+    jobs = [(seed, fam, i, tuple(methods), duration) for fam in FAMILIES for i in range(n)]
+    results = []
+    if workers <= 1:
+        it = map(run_task, jobs)
+        pool = None
+    else:
+        import multiprocessing as mp
+        pool = mp.get_context("spawn").Pool(workers)
+        it = pool.imap(run_task, jobs)
+    try:
+        for k, r in enumerate(it, 1):
+            results.extend(r)
+            if progress:
+                done = int(30 * k / len(jobs))
+                sys.stderr.write(f"\r[{'#' * done}{'.' * (30 - done)}] {k}/{len(jobs)} tasks")
+                sys.stderr.flush()
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    if progress:
+        sys.stderr.write("\n")
+    return {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
+            "methods": summarize(results, methods), "tasks": results}
+
+
+def markdown(summary: dict) -> str:
+    cols = ["method", "family", "n", "collision", "violation", "reach", "deadlock", "min dist [m] p5/med",
+            "time to goal [s] med", "path [m] med", "chatter med", "QP fails", "step µs med/p99"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for m, fams in summary["methods"].items():
+        for fam, s in fams.items():
+            md, tg, pl, ch, st = (s["min_distance_m"], s["time_to_goal_s"], s["path_length_m"], s["chatter"],
+                                  s["controller_step_us"])
+            lines.append("| " + " | ".join([
+                m, fam, str(s["n"]), f"{s['collision_rate']:.2f}", f"{s['safety_violation_rate']:.2f}",
+                f"{s['reach_rate']:.2f}", f"{s['deadlock_rate']:.2f}",
+                f"{md['p5']:.3f}/{md['median']:.3f}" if md else "-", f"{tg['median']:.2f}" if tg else "-",
+                f"{pl['median']:.2f}" if pl else "-", f"{ch['median']:.3g}" if ch else "-",
+                "-" if s["qp_failure_steps"] is None else str(s["qp_failure_steps"]),
+                f"{st['median']:.0f}/{st['p99']:.0f}" if st else "-"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(summary: dict, out_dir) -> list:
+    from pathlib import Path
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
+    methods = list(summary["methods"])
+    for key, label, fname in (("min_distance_m", "minimum distance between the arms [m]", "bench_min_distance.png"),
+                              ("time_to_goal_s", "time to goal [s] (reached runs)", "bench_time_to_goal.png")):
+        fig, axes = plt.subplots(1, len(FAMILIES), figsize=(13, 4), sharey=True)
+        for ax, fam in zip(axes, FAMILIES):
+            data = [[r[key] for r in summary["tasks"] if r["method"] == m and r["family"] == fam
+                     and r[key] is not None] for m in methods]
+            ax.boxplot([d if d else [math.nan] for d in data], tick_labels=methods)
+            if key == "min_distance_m":
+                ax.axhline(summary["safety_distance_m"], color="k", ls="--", lw=1)
+                ax.axhline(0.0, color="r", ls=":", lw=1)
+            ax.set_title(fam)
+            ax.tick_params(axis="x", rotation=30)
+            ax.grid(alpha=0.3)
+        axes[0].set_ylabel(label)
+        fig.tight_layout()
+        fig.savefig(out_dir / fname, dpi=110)
+        plt.close(fig)
+        files.append(out_dir / fname)
+    return files

@@ -1,0 +1,86 @@
+"""The benchmark: generated tasks really are what their family claims; a short run's JSON shape;
+worker count does not change results."""
+
+import json
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from diagrams import bench
+from diagrams.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+METRICS = {"n", "collision_rate", "safety_violation_rate", "reach_rate", "deadlock_rate", "min_distance_m",
+           "time_to_goal_s", "path_length_m", "chatter", "qp_failure_steps", "controller_step_us"}
+
+
+class TestTaskGenerator(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.sampler = bench._Sampler(Scenario())
+
+    def test_families_are_what_they_claim(self):
+        s, d = self.sampler, bench.SAFETY_DISTANCE
+        for fam in bench.FAMILIES:
+            for i in range(3):
+                with self.subTest(fam, i=i):
+                    task = bench.make_task(s, 7, fam, i)
+                    q0 = np.r_[task["q0_left"], task["q0_right"]]
+                    self.assertGreaterEqual(s.f.distance(q0), d)  # the start is safe
+                    goals = [np.array(task["goal_left"]), np.array(task["goal_right"])]
+                    q_ik = s.ik_goal(q0, goals, np.random.default_rng(0))
+                    self.assertIsNotNone(q_ik)  # both goals reachable
+                    for p, g in zip(s.ee(q_ik), goals):
+                        np.testing.assert_allclose(p, g, atol=2e-4)
+                    if fam == "conflicting":
+                        self.assertLess(np.linalg.norm(goals[0] - goals[1]), d + 2 * s.radius)
+                        self.assertIsNone(task["witness"])
+                        continue
+                    witness = np.array(task["witness"])
+                    self.assertGreaterEqual(s.f.distance(witness), d)  # a safe goal configuration exists
+                    for p, g in zip(s.ee(witness), goals):
+                        np.testing.assert_allclose(p, g, atol=1e-9)
+                    m = s.straight_path_min_distance(q0, q_ik)
+                    if fam == "free":
+                        self.assertGreaterEqual(m, d)
+                    else:
+                        self.assertLess(m, 0.0)
+
+    def test_tasks_are_deterministic(self):
+        a = bench.make_task(self.sampler, 3, "crossing", 1)
+        b = bench.make_task(bench._Sampler(Scenario()), 3, "crossing", 1)
+        self.assertEqual(a, b)
+
+
+class TestBenchRun(unittest.TestCase):
+    def test_short_run_json_shape_and_worker_independence(self):
+        out = {}
+        with tempfile.TemporaryDirectory() as d:
+            for workers in (1, 2):
+                path = Path(d) / f"b{workers}.json"
+                r = subprocess.run([sys.executable, str(ROOT / "run_sim.py"), "bench", "--n", "4", "--seed", "7",
+                                    "--duration", "1.5", "--workers", str(workers), "--json", str(path)],
+                                   capture_output=True, text=True, cwd=ROOT, timeout=900)
+                self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+                out[workers] = json.loads(path.read_text())
+        data = out[1]
+        self.assertEqual(set(data["methods"]), set(bench.BENCH_METHODS))
+        for m, fams in data["methods"].items():
+            self.assertEqual(set(fams), set(bench.FAMILIES))
+            for fam, metrics in fams.items():
+                self.assertLessEqual(METRICS, set(metrics), (m, fam))
+        self.assertEqual(len(data["tasks"]), 4 * len(bench.FAMILIES) * len(bench.BENCH_METHODS))
+
+        def strip(d):  # timings are measurements, everything else must match exactly
+            d = json.loads(json.dumps(d))
+            for fams in d["methods"].values():
+                for metrics in fams.values():
+                    metrics.pop("controller_step_us")
+            for t in d["tasks"]:
+                t.pop("controller_step_us")
+            return d
+        self.assertEqual(strip(out[1]), strip(out[2]))
