@@ -5,6 +5,7 @@ Usage:
                     [--json PATH] [--plots DIR] [--meshcat] [--record PATH.html]
   python run_sim.py [SCENARIO] --compare [--plots DIR] [--json PATH]
   python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--json PATH] [--plots DIR]
+  python run_sim.py perf [--repeat R] [--json PATH]
   python run_sim.py --list
 
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
@@ -174,11 +175,30 @@ def run_bench_cli(argv) -> int:
     return 0
 
 
+def run_perf_cli(argv) -> int:
+    from diagrams import perf
+    p = argparse.ArgumentParser(prog="run_sim.py perf", description=perf.__doc__.split("\n\n")[0])
+    p.add_argument("--repeat", type=int, default=5, help="timed runs of each method (default 5)")
+    p.add_argument("--json", type=Path)
+    args = p.parse_args(argv)
+    if args.repeat < 1:
+        raise ScenarioError("--repeat must be at least 1")
+    result = perf.run_perf(args.repeat)
+    print(f"machine: {result['machine']}")
+    print(perf.markdown(result))
+    if args.json:
+        _write_json(args.json, result)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         if argv[:1] == ["bench"]:
             return run_bench_cli(argv[1:])
+        if argv[:1] == ["perf"]:
+            return run_perf_cli(argv[1:])
     except ScenarioError as e:
         return _fail(str(e))
     args = _parser().parse_args(argv)

@@ -6,15 +6,21 @@
   outputs: `desired_state` (the PIDs' [q; v], in the plant's order), `telemetry` (see TELEMETRY);
 and computes everything in one periodic discrete update (never in an output callback: STYLE.md).
 
-Per step it does, for both arms at once: one SceneGraph signed-distance query with `max_distance =
-d + p1` (only left-vs-right pairs survive the station's filters), one kinematics update of a scratch
-plant context made once here, two end-effector Jacobians and, while a pair is inside the influence
-distance, one Jacobian per witness point of each pair inside it. Subclasses give the law:
-`_attraction`, `_repulsion`, `_finish`.
+The per-step path is kept short:
+  - one SceneGraph signed-distance query with `max_distance = d + p1`: the station's filters leave only
+    left-vs-right pairs, and the distance bound only those that repel;
+  - one kinematics update of a scratch plant context made once here;
+  - per arm, one end-effector pose and Jacobian;
+  - per body that holds witness points, one translational Jacobian call for all of them, the points
+    taken in the body frame from the geometry-to-body poses mapped once (no world poses, no name
+    lookups);
+  - one batched mapping of every attraction and repulsion speed to joint speeds (Eq 21–22 at once).
+Subclasses give the law: `_attraction_speed`, `_repulsion_speeds`, `_map`, `_finish`.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -28,15 +34,40 @@ TELEMETRY = (["distance", "clearance"]
              + [f"p_{s}_m_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_att_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_rep_{s}_{c}" for s in ("left", "right") for c in "xyz"]
-             + ["mode_left", "mode_right", "goal_error_left", "goal_error_right"])
+             + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs"])
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
+_KV = JacobianWrtVariable.kV
 
 
 def damped_pinv_apply(J: np.ndarray, v: np.ndarray, damping: float) -> np.ndarray:
-    """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (finite at singular poses)."""
-    A = J @ J.T
-    A[np.diag_indices_from(A)] += damping * damping
-    return J.T @ np.linalg.solve(A, v)
+    """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (finite at singular poses).
+
+    J may be one (3, n) Jacobian with v (3,), or a stack (M, 3, n) with v (M, 3): the result is then
+    the (M, n) rows J_i⁺ v_i. Each 3×3 system is solved in closed form (adjugate over determinant;
+    J Jᵀ + λ² I is symmetric positive definite with det ≥ λ⁶) on Python floats: for the few rows of
+    one step that is 3× cheaper than numpy.linalg.solve's per-call overhead (measured)."""
+    if J.ndim == 2:
+        return damped_pinv_apply(J[None], v[None], damping)[0]
+    l2 = damping * damping
+    y = np.empty_like(v, dtype=float)
+    for i, ((a, b, c), (_, d, e), (_, _, f)) in enumerate((J @ J.transpose(0, 2, 1)).tolist()):
+        a += l2
+        d += l2
+        f += l2
+        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+        c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * c00 + b * c01 + c * c02
+        v0, v1, v2 = v[i]
+        y[i] = ((c00 * v0 + c01 * v1 + c02 * v2) / det, (c01 * v0 + c11 * v1 + c12 * v2) / det,
+                (c02 * v0 + c12 * v1 + c22 * v2) / det)
+    return np.einsum("mij,mi->mj", J, y)
+
+
+def _columns(indices: np.ndarray):
+    """A slice (a view, no copy) when the indices are contiguous, else the index array."""
+    if np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
+        return slice(int(indices[0]), int(indices[0]) + len(indices))
+    return indices
 
 
 class ApfLawBase(LeafSystem):
@@ -51,13 +82,13 @@ class ApfLawBase(LeafSystem):
         control_period: [s] of the discrete update.
         goal_tolerance: [m].
         q0: the plant's initial positions (the initial desired state).
-        all_pairs: repel at the witness points of every left-right pair inside the influence distance
-            (each link's closest point, as Figure 4 draws repulsion at several joints); False uses only
-            the single closest pair (Eq 19's p_j), whose switching between links makes the command jump.
+        pair_band: [m], the pairs that repel are those within pair_band of the closest pair's
+            distance, weighted w = 1 − (d_i − d_min)/pair_band (see VpApfParams.pair_band): 0 is the
+            single closest pair of Eq 19, inf every pair inside the influence distance.
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, all_pairs: bool = True):
+                 goal_tolerance, q0, pair_band: float = 0.0):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -69,13 +100,19 @@ class ApfLawBase(LeafSystem):
         self._p1 = float(influence_distance)
         self._dt = float(control_period)
         self._tol = float(goal_tolerance)
-        self._all_pairs = bool(all_pairs)
+        self._band = float(pair_band)
         self._zero3 = np.zeros(3)
+        self._cols = [_columns(a.v_indices) for a in self._arms]
+        self._q_all = np.concatenate([a.q_indices for a in self._arms])  # Q.ravel() order, one q per v
+        self._inv_v_limits = 1.0 / np.array([a.v_limit for a in self._arms])
+        self._q_identity = bool(np.array_equal(self._q_all, np.arange(self._nq)) and self._nq == self._nv)
+        self._inv_dt = 1.0 / self._dt
+        self._arm_rows = np.zeros(2 + 2 * 64, dtype=np.intp)
         self._q_lower = np.full(self._nq, -np.inf)
         self._q_upper = np.full(self._nq, np.inf)
         for a in self._arms:
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-        # Geometry id -> (arm index, body frame, X_BG); filled lazily from the first query's inspector.
+        # Geometry id -> (arm index, body frame, R_BG, p_BG); built from the first query's inspector.
         self._geometry = None
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
         self._telemetry = np.zeros(len(TELEMETRY))
@@ -84,6 +121,7 @@ class ApfLawBase(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._goal_port = self.DeclareVectorInputPort("goals", 6)
+        self._goals_connected = None
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv)]
         self._desired_index = self.DeclareDiscreteState(BasicVector(x0))
         self._telemetry_index = self.DeclareDiscreteState(len(TELEMETRY))
@@ -98,87 +136,135 @@ class ApfLawBase(LeafSystem):
             body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is None or body.index() not in self._body_to_arm:
                 continue
-            out[gid] = (self._body_to_arm[body.index()], body.body_frame(), inspector.GetPoseInFrame(gid))
+            X_BG = inspector.GetPoseInFrame(gid)
+            out[gid] = (self._body_to_arm[body.index()], body.body_frame(),
+                        X_BG.rotation().matrix(), X_BG.translation())
         return out
-
-    def _witnesses(self, query, pair):
-        """Per-arm witness of one pair: [(arm, frame, p_BC, p_WC, n_W)] for A and B, n_W the unit
-        direction along which that arm's witness moving increases the distance."""
-        arm_a, frame_a, X_BGa = self._geometry[pair.id_A]
-        arm_b, frame_b, X_BGb = self._geometry[pair.id_B]
-        X_WGa, X_WGb = query.GetPoseInWorld(pair.id_A), query.GetPoseInWorld(pair.id_B)
-        n = pair.nhat_BA_W
-        if not (np.isfinite(n[0]) and np.isfinite(n[1]) and np.isfinite(n[2])):
-            # Touching shapes give a NaN normal: use the line between the geometries' origins.
-            n = X_WGa.translation() - X_WGb.translation()
-            nn = np.linalg.norm(n)
-            n = n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])
-        return ((arm_a, frame_a, X_BGa.multiply(pair.p_ACa), X_WGa.multiply(pair.p_ACa), n),
-                (arm_b, frame_b, X_BGb.multiply(pair.p_BCb), X_WGb.multiply(pair.p_BCb), -n))
 
     # -- the update -------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
+        if self._goals_connected is None:
+            self._goals_connected = self._goal_port.HasValue(context)
         x = self._state_port.Eval(context)
         query = self._query_port.Eval(context)
-        goals = self._goal_port.Eval(context).reshape(2, 3) if self._goal_port.HasValue(context) else self._goals
-        q = x[:self._nq]
-        plant, ctx = self._plant, self._ctx
-        plant.SetPositions(ctx, q)
+        goals = self._goal_port.Eval(context).reshape(2, 3) if self._goals_connected else self._goals
+        plant, ctx, W, KV, z3 = self._plant, self._ctx, self._world, _KV, self._zero3
+        plant.SetPositions(ctx, x[:self._nq])
         tel = self._telemetry
-        tel[:] = 0.0
-        # Only left-vs-right pairs within the influence distance come back (station filters + max_distance).
+        tel.fill(0.0)
+
+        # Only left-vs-right pairs within d + p1 come back (station filters + max_distance); of those,
+        # the ones within the band of the closest repel (weights: see pair_band).
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
-        if pairs and self._geometry is None:
-            self._geometry = self._build_geometry_map(query.inspector())
-        closest = min(pairs, key=_distance) if pairs else None
-        tel[0] = closest.distance if closest is not None else np.inf
-        tel[1] = tel[0] - self._d
-        qd, en, repulsing = [None, None], [0.0, 0.0], [False, False]
+        weights = None
+        if pairs:
+            if self._geometry is None:
+                self._geometry = self._build_geometry_map(query.inspector())
+            dist = [p.distance for p in pairs]
+            d_min = min(dist)
+            i_min = dist.index(d_min)
+            if self._band == 0.0:
+                pairs, dist = [pairs[i_min]], [d_min]
+            elif self._band < np.inf:
+                keep = [i for i, d_i in enumerate(dist) if d_i < d_min + self._band]
+                pairs, dist = [pairs[i] for i in keep], [dist[i] for i in keep]
+                weights = 1.0 - (np.array(dist) - d_min) / self._band
+            i_min = dist.index(d_min)
+        else:
+            d_min, i_min, dist = np.inf, -1, []
+        m = len(pairs)
+        tel[0], tel[1], tel[24] = d_min, d_min - self._d, m
+
+        # One row per end-effector (attraction), then two per repelling pair (one per arm).
+        M = 2 + 2 * m
+        J = np.empty((M, 3, 6))
+        V = np.empty((M, 3))
+        arm_of = self._arm_rows[:M] if M <= len(self._arm_rows) else np.zeros(M, dtype=np.intp)
+        en = np.empty(2)
         for k, arm in enumerate(self._arms):
-            e = goals[k] - arm.ee_frame.CalcPoseInWorld(ctx).translation()
-            en[k] = float(np.linalg.norm(e))
-            J_E = plant.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, arm.ee_frame, self._zero3, self._world, self._world)[:, arm.v_indices]
-            qd[k], v_att = self._attraction(k, e, en[k], J_E)
-            tel[8 + 3 * k:11 + 3 * k] = v_att
-            tel[22 + k] = en[k]
-        for pair in (pairs if self._all_pairs else ([closest] if closest is not None else [])):
-            rho = pair.distance - self._d
-            if rho > self._p1:
-                continue
-            for k, frame, p_BC, p_WC, n in self._witnesses(query, pair):
-                J_m = plant.CalcJacobianTranslationalVelocity(
-                    ctx, JacobianWrtVariable.kV, frame, p_BC, self._world, self._world)[:, self._arms[k].v_indices]
-                dq, v_rep = self._repulsion(k, en[k], rho, J_m, n)
-                qd[k] = qd[k] + dq
-                repulsing[k] = True
-                if pair is closest:
-                    tel[2 + 3 * k:5 + 3 * k] = p_WC
-                    tel[14 + 3 * k:17 + 3 * k] = v_rep
-        qdot = np.empty(self._nv)
-        for k, arm in enumerate(self._arms):
-            qk, tel[20 + k] = self._finish(k, qd[k], en[k], repulsing[k], context)
-            # Joint velocity limits, per arm, direction kept.
-            scale = np.max(np.abs(qk) / arm.v_limit)
-            qdot[arm.v_indices] = qk / scale if scale > 1.0 else qk
+            e = goals[k] - plant.CalcPointsPositions(ctx, arm.ee_frame, z3, W)[:, 0]
+            en[k] = math.sqrt(e @ e)
+            J[k] = plant.CalcJacobianTranslationalVelocity(ctx, KV, arm.ee_frame, z3, W, W)[:, self._cols[k]]
+            V[k] = self._attraction_speed(e, en[k])
+        arm_of[0], arm_of[1] = 0, 1
+        geometry = self._geometry
+        for i, pair in enumerate(pairs):
+            n = pair.nhat_BA_W
+            if not (n[0] == n[0] and n[1] == n[1] and n[2] == n[2]):
+                n = self._touching_normal(query, pair)
+            ka, frame_a, R_a, p_a = geometry[pair.id_A]
+            kb, frame_b, R_b, p_b = geometry[pair.id_B]
+            p_BCa = R_a @ pair.p_ACa + p_a
+            p_BCb = R_b @ pair.p_BCb + p_b
+            ra, rb = 2 + 2 * i, 3 + 2 * i
+            J[ra] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_a, p_BCa, W, W)[:, self._cols[ka]]
+            J[rb] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_b, p_BCb, W, W)[:, self._cols[kb]]
+            V[ra], V[rb] = n, -n
+            arm_of[ra], arm_of[rb] = ka, kb
+            if i == i_min:
+                p_WCa = plant.CalcPointsPositions(ctx, frame_a, p_BCa, W)[:, 0]
+                tel[2 + 3 * ka:5 + 3 * ka] = p_WCa
+                tel[2 + 3 * kb:5 + 3 * kb] = p_WCa - d_min * n
+        if m:
+            rho = np.repeat(np.array(dist) - self._d, 2)
+            speed = self._repulsion_speeds(en[arm_of[2:]], rho)
+            if weights is not None:
+                speed *= np.repeat(weights, 2)
+            V[2:] *= speed[:, None]
+            c = 2 + 2 * i_min
+            for row in (c, c + 1):
+                k = arm_of[row]
+                tel[14 + 3 * k:17 + 3 * k] = V[row]
+        tel[8:14] = V[:2].ravel()
+        tel[22:24] = en
+
+        # Eq 21–22 (Jᵀ for T-APF) for every row at once, then the sum of each arm's rows (Eq 23).
+        R = self._map(J, V)
+        if m:
+            S = np.zeros((2, M))
+            S[arm_of, np.arange(M)] = 1.0
+            Q = S @ R
+        else:
+            Q = R
+        for k in range(2):
+            Q[k], tel[20 + k] = self._finish(k, Q[k], en[k], m > 0, context)
+        # Joint velocity limits, per arm, direction kept.
+        scale = (np.abs(Q) * self._inv_v_limits).max(axis=1)
+        if scale[0] > 1.0 or scale[1] > 1.0:
+            Q /= np.maximum(scale, 1.0)[:, None]
+
         # Integrate into the desired state, within the position limits.
         desired = discrete_state.get_mutable_vector(self._desired_index).get_mutable_value()
         q_des = desired[:self._nq]
-        q_new = np.clip(q_des + qdot * self._dt, self._q_lower, self._q_upper)
-        desired[self._nq:] = (q_new - q_des) / self._dt
+        if self._q_identity:
+            q_new = q_des + Q.ravel() * self._dt
+        else:
+            q_new = q_des.copy()
+            q_new[self._q_all] += Q.ravel() * self._dt  # q̇ = v for the arms' revolute joints
+        q_new = np.minimum(np.maximum(q_new, self._q_lower), self._q_upper)
+        desired[self._nq:] = (q_new - q_des) * self._inv_dt
         desired[:self._nq] = q_new
-        discrete_state.get_mutable_vector(self._telemetry_index).SetFromVector(tel)
+        discrete_state.set_value(self._telemetry_index, tel)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
+    def _touching_normal(self, query, pair) -> np.ndarray:
+        """Touching shapes give a NaN normal: use the line between the geometries' origins."""
+        n = query.GetPoseInWorld(pair.id_A).translation() - query.GetPoseInWorld(pair.id_B).translation()
+        nn = np.linalg.norm(n)
+        return n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])
+
     # -- the law (subclasses) ---------------------------------------------------------------------
-    def _attraction(self, k, e, en, J_E):
-        """Joint velocity (6) and Cartesian attraction (3) of arm k for goal error e (‖e‖ = en)."""
+    def _attraction_speed(self, e, en) -> np.ndarray:
+        """Cartesian attraction (3) of an end-effector with goal error e (‖e‖ = en)."""
         raise NotImplementedError
 
-    def _repulsion(self, k, en, rho, J_m, n):
-        """Joint velocity (6) and Cartesian repulsion (3) of arm k from one pair of clearance rho,
-        with J_m (3×6) at the arm's witness point and n the unit direction away from the other arm."""
+    def _repulsion_speeds(self, en, rho) -> np.ndarray:
+        """Repulsion magnitudes (m,) for rows whose arm is en (m,) from its goal, at clearances rho (m,)."""
+        raise NotImplementedError
+
+    def _map(self, J, V) -> np.ndarray:
+        """Joint velocities (M, 6) of Cartesian speeds V (M, 3) at Jacobians J (M, 3, 6), row by row."""
         raise NotImplementedError
 
     def _finish(self, k, qd, en, repulsing, context):

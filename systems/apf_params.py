@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 def _check(obj, prefix: str, nonneg: tuple[str, ...], positive: tuple[str, ...]) -> None:
     for f in fields(obj):
         x = getattr(obj, f.name)
-        if isinstance(x, (int, float)) and not math.isfinite(x):
+        if isinstance(x, (int, float)) and math.isnan(x) or (isinstance(x, float) and x == -math.inf):
             raise ValueError(f"{prefix}.{f.name} is not finite: {x}")
         if f.name in positive and not x > 0:
             raise ValueError(f"{prefix}.{f.name} must be positive, got {x}")
@@ -41,8 +41,11 @@ class VpApfParams:
         disturbance_speed: [rad/s], size of the random joint-speed disturbance added to joints 1–3 of a
             stuck arm (Algorithm 1's `0.001*ones(3,1)` per iteration; 0.2 rad/s × 5 ms = 0.001 rad).
         clearance_floor: [m], smallest ρ used in Eq 20 (keeps the repulsion finite at or inside d).
-        all_pairs: repel at every left-right pair inside p1 (each link's closest point, Figure 4);
-            false: only at the single closest pair (Eq 19's p_j).
+        pair_band: [m], which left-right pairs repel: every pair whose distance is within pair_band
+            of the closest pair's, weighted 1 at the closest and falling linearly to 0 at the band's
+            edge (so the command stays continuous when the closest pair switches links). 0: the single
+            closest pair, Eq 19's p_j, literally (its switches make the command jump); .inf: every
+            pair inside p1 with weight 1 (each link's closest point, as Figure 4 draws several).
     """
 
     zeta: float = 6.0
@@ -55,10 +58,10 @@ class VpApfParams:
     stall_speed: float = 0.02
     disturbance_speed: float = 0.2
     clearance_floor: float = 0.002
-    all_pairs: bool = True
+    pair_band: float = 0.02
 
     def validate(self, prefix: str = "vp_apf") -> None:
-        _check(self, prefix, nonneg=("eta", "n", "damping", "stall_speed", "disturbance_speed"),
+        _check(self, prefix, nonneg=("eta", "n", "damping", "stall_speed", "disturbance_speed", "pair_band"),
                positive=("zeta", "p0", "p1", "goal_factor_cap", "clearance_floor"))
 
 
@@ -72,7 +75,7 @@ class TApfParams:
         p1: d_0 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 11).
         transpose_gain: k [rad²/m²], q̇ = k (J_Eᵀ F_a + J_mᵀ F_r).
         clearance_floor: [m], smallest ρ used in Eq 12.
-        all_pairs: as for VP-APF.
+        pair_band: as for VP-APF.
     """
 
     zeta: float = 6.0
@@ -80,10 +83,10 @@ class TApfParams:
     p1: float = 0.1
     transpose_gain: float = 1.0
     clearance_floor: float = 0.002
-    all_pairs: bool = True
+    pair_band: float = 0.02
 
     def validate(self, prefix: str = "t_apf") -> None:
-        _check(self, prefix, nonneg=("eta",), positive=("zeta", "p1", "transpose_gain", "clearance_floor"))
+        _check(self, prefix, nonneg=("eta", "pair_band"), positive=("zeta", "p1", "transpose_gain", "clearance_floor"))
 
 
 @dataclass

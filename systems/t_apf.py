@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from systems.apf_common import ApfLawBase
 from systems.apf_params import TApfParams
 
@@ -20,15 +22,16 @@ class TApfController(ApfLawBase):
                  params: TApfParams):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         all_pairs=params.all_pairs)
+                         pair_band=params.pair_band)
         self._params = params
 
-    def _attraction(self, k, e, en, J_E):
-        F_a = self._params.zeta * e                                        # Eq 10
-        return self._params.transpose_gain * (J_E.T @ F_a), F_a
+    def _attraction_speed(self, e, en):
+        return self._params.zeta * e                                       # Eq 10
 
-    def _repulsion(self, k, en, rho, J_m, n):
+    def _repulsion_speeds(self, en, rho):
         P = self._params
-        r = max(rho, P.clearance_floor)
-        F_r = P.eta * (1.0 / r - 1.0 / P.p1) / (r * r) * n                 # Eq 12
-        return P.transpose_gain * (J_m.T @ F_r), F_r                       # Eq 14 through Jᵀ
+        r = np.maximum(rho, P.clearance_floor)
+        return P.eta * (1.0 / r - 1.0 / P.p1) / (r * r)                    # Eq 12, times n̂
+
+    def _map(self, J, F):
+        return self._params.transpose_gain * np.einsum("mij,mi->mj", J, F)  # J_Eᵀ F_a, J_mᵀ F_r (Eq 14)

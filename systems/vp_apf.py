@@ -39,28 +39,29 @@ class VpApfController(ApfLawBase):
                  params: VpApfParams, seed: int = 0):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         all_pairs=params.all_pairs)
+                         pair_band=params.pair_band)
         self._params = params
         self._seed = int(seed)
 
-    def _attraction(self, k, e, en, J_E):
+    def _attraction_speed(self, e, en):
         P = self._params
-        v_att = P.zeta * (e if en < P.p0 else (P.p0 / en) * e)          # Eq 18, saturated
-        return damped_pinv_apply(J_E, v_att, P.damping), v_att           # Eq 21
+        return P.zeta * (e if en < P.p0 else (P.p0 / en) * e)            # Eq 18, saturated
 
-    def _repulsion(self, k, en, rho, J_m, n):
+    def _repulsion_speeds(self, en, rho):
         P = self._params
-        r = max(rho, P.clearance_floor)
+        r = np.maximum(rho, P.clearance_floor)
         a = 1.0 / r - 1.0 / P.p1
-        g = min(en, P.goal_factor_cap)  # Algorithm 2: lf0 = min(‖e‖, p0) stands for the goal distance
+        g = np.minimum(en, P.goal_factor_cap)  # Algorithm 2: lf0 = min(‖e‖, p0) is the goal distance
         v1 = P.eta * a * g ** P.n / (r * r)                               # Eq 20, v_rep1
-        v2 = 0.5 * P.n * P.eta * a * a * g ** (P.n - 1.0) if g > 0 else 0.0   # Eq 20, v_rep2
-        v_rep = (v1 + v2) * n                                             # Eq 19
-        return damped_pinv_apply(J_m, v_rep, P.damping), v_rep           # Eq 22–23
+        v2 = 0.5 * P.n * P.eta * a * a * np.where(g > 0, g, 1.0) ** (P.n - 1.0) * (g > 0)  # Eq 20, v_rep2
+        return v1 + v2                                                    # Eq 19: times n̂
+
+    def _map(self, J, V):
+        return damped_pinv_apply(J, V, self._params.damping)             # Eq 21–23, all rows at once
 
     def _finish(self, k, qd, en, repulsing, context):
         P = self._params
-        if en >= self._tol and P.disturbance_speed > 0 and np.linalg.norm(qd) < P.stall_speed:
+        if en >= self._tol and P.disturbance_speed > 0 and qd @ qd < P.stall_speed * P.stall_speed:
             # Algorithm 1, step 6: escape a local minimum with a random disturbance on joints 1–3,
             # drawn from (seed, step, arm) so that a run is reproducible.
             step = int(round(context.get_time() / self._dt))

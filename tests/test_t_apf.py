@@ -18,7 +18,7 @@ class TestTApf(unittest.TestCase):
         sc = load_scenario("paper")
         sc.method = "t_apf"
         sc.safety_distance = 0.45
-        sc.t_apf.all_pairs = False
+        sc.t_apf.pair_band = 0.0
         self.sc, self.sim = sc, build_simulation(sc)
 
     def test_same_ports_as_vp_apf(self):

@@ -70,7 +70,7 @@ class TestVpApfSystem(unittest.TestCase):
     def test_joint_velocity_is_eq_21_to_23(self):
         sc = load_scenario("paper")
         sc.safety_distance = 0.45
-        sc.vp_apf.all_pairs = False
+        sc.vp_apf.pair_band = 0.0
         sim = build_simulation(sc)
         q = np.zeros(12)
         desired, tel = step_at(sim, q)
@@ -121,9 +121,9 @@ class TestVpApfSystem(unittest.TestCase):
         touching = SignedDistancePair(id_A=pair.id_A, id_B=pair.id_B, p_ACa=pair.p_ACa, p_BCb=pair.p_BCb,
                                       distance=0.0, nhat_BA_W=np.full(3, np.nan))
         self.assertTrue(np.all(np.isnan(touching.nhat_BA_W)))
-        for k, frame, p_BC, p_WC, n in law._witnesses(query, touching):
-            self.assertTrue(np.all(np.isfinite(n)))
-            self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
+        n = law._touching_normal(query, touching)
+        self.assertTrue(np.all(np.isfinite(n)))
+        self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
 
     def test_damped_inverse_is_finite_at_and_near_singular_poses(self):
         J = np.zeros((3, 6))
