@@ -39,6 +39,9 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
                              scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
+    params = getattr(scenario, scenario.method, None)
+    if getattr(params, "distance_backend", "scene_graph") == "numpy":
+        law.use_numpy_distance(station.scene_graph.model_inspector())
     builder.AddNamedSystem(scenario.method, law)
     if law.HasInputPort("estimated_state"):
         builder.Connect(station.state_output, law.GetInputPort("estimated_state"))

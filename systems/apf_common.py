@@ -29,6 +29,8 @@ from pydrake.geometry import QueryObject
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.capsule_distance import segment_distance
+
 # Telemetry layout (one row of the logged `telemetry` port).
 TELEMETRY = (["distance", "clearance"]
              + [f"p_{s}_m_{c}" for s in ("left", "right") for c in "xyz"]
@@ -49,18 +51,17 @@ def damped_pinv_apply(J: np.ndarray, v: np.ndarray, damping: float) -> np.ndarra
     if J.ndim == 2:
         return damped_pinv_apply(J[None], v[None], damping)[0]
     l2 = damping * damping
-    y = np.empty_like(v, dtype=float)
-    for i, ((a, b, c), (_, d, e), (_, _, f)) in enumerate((J @ J.transpose(0, 2, 1)).tolist()):
+    y = []
+    for ((a, b, c), (_, d, e), (_, _, f)), (v0, v1, v2) in zip((J @ J.transpose(0, 2, 1)).tolist(), v.tolist()):
         a += l2
         d += l2
         f += l2
         c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
         c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
         det = a * c00 + b * c01 + c * c02
-        v0, v1, v2 = v[i]
-        y[i] = ((c00 * v0 + c01 * v1 + c02 * v2) / det, (c01 * v0 + c11 * v1 + c12 * v2) / det,
-                (c02 * v0 + c12 * v1 + c22 * v2) / det)
-    return np.einsum("mij,mi->mj", J, y)
+        y.append(((c00 * v0 + c01 * v1 + c02 * v2) / det, (c01 * v0 + c11 * v1 + c12 * v2) / det,
+                  (c02 * v0 + c12 * v1 + c22 * v2) / det))
+    return np.einsum("mij,mi->mj", J, np.array(y))
 
 
 def _columns(indices: np.ndarray):
@@ -114,6 +115,8 @@ class ApfLawBase(LeafSystem):
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
         # Geometry id -> (arm index, body frame, R_BG, p_BG); built from the first query's inspector.
         self._geometry = None
+        self._backend = "scene_graph"
+        self._capsules = None
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
         self._telemetry = np.zeros(len(TELEMETRY))
         self.step_times_us: list[float] = []
@@ -154,26 +157,26 @@ class ApfLawBase(LeafSystem):
         tel = self._telemetry
         tel.fill(0.0)
 
-        # Only left-vs-right pairs within d + p1 come back (station filters + max_distance); of those,
-        # the ones within the band of the closest repel (weights: see pair_band).
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
+        # Left-vs-right pairs within d + p1 (SceneGraph: station filters + max_distance); of those, the
+        # ones within the band of the closest repel (weights: see pair_band).
+        if self._backend == "numpy":
+            dist, items, witness = self._pairs_numpy()
+        else:
+            dist, items, witness = self._pairs_scene_graph(query)
         weights = None
-        if pairs:
-            if self._geometry is None:
-                self._geometry = self._build_geometry_map(query.inspector())
-            dist = [p.distance for p in pairs]
+        if dist:
             d_min = min(dist)
-            i_min = dist.index(d_min)
             if self._band == 0.0:
-                pairs, dist = [pairs[i_min]], [d_min]
+                i = dist.index(d_min)
+                items, dist = [items[i]], [d_min]
             elif self._band < np.inf:
                 keep = [i for i, d_i in enumerate(dist) if d_i < d_min + self._band]
-                pairs, dist = [pairs[i] for i in keep], [dist[i] for i in keep]
+                items, dist = [items[i] for i in keep], [dist[i] for i in keep]
                 weights = 1.0 - (np.array(dist) - d_min) / self._band
             i_min = dist.index(d_min)
         else:
-            d_min, i_min, dist = np.inf, -1, []
-        m = len(pairs)
+            d_min, i_min = np.inf, -1
+        m = len(items)
         tel[0], tel[1], tel[24] = d_min, d_min - self._d, m
 
         # One row per end-effector (attraction), then two per repelling pair (one per arm).
@@ -188,24 +191,16 @@ class ApfLawBase(LeafSystem):
             J[k] = plant.CalcJacobianTranslationalVelocity(ctx, KV, arm.ee_frame, z3, W, W)[:, self._cols[k]]
             V[k] = self._attraction_speed(e, en[k])
         arm_of[0], arm_of[1] = 0, 1
-        geometry = self._geometry
-        for i, pair in enumerate(pairs):
-            n = pair.nhat_BA_W
-            if not (n[0] == n[0] and n[1] == n[1] and n[2] == n[2]):
-                n = self._touching_normal(query, pair)
-            ka, frame_a, R_a, p_a = geometry[pair.id_A]
-            kb, frame_b, R_b, p_b = geometry[pair.id_B]
-            p_BCa = R_a @ pair.p_ACa + p_a
-            p_BCb = R_b @ pair.p_BCb + p_b
+        for i, item in enumerate(items):
+            ka, frame_a, p_BCa, kb, frame_b, p_BCb, n = witness(item)
             ra, rb = 2 + 2 * i, 3 + 2 * i
             J[ra] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_a, p_BCa, W, W)[:, self._cols[ka]]
             J[rb] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_b, p_BCb, W, W)[:, self._cols[kb]]
             V[ra], V[rb] = n, -n
             arm_of[ra], arm_of[rb] = ka, kb
             if i == i_min:
-                p_WCa = plant.CalcPointsPositions(ctx, frame_a, p_BCa, W)[:, 0]
-                tel[2 + 3 * ka:5 + 3 * ka] = p_WCa
-                tel[2 + 3 * kb:5 + 3 * kb] = p_WCa - d_min * n
+                tel[2 + 3 * ka:5 + 3 * ka] = plant.CalcPointsPositions(ctx, frame_a, p_BCa, W)[:, 0]
+                tel[2 + 3 * kb:5 + 3 * kb] = plant.CalcPointsPositions(ctx, frame_b, p_BCb, W)[:, 0]
         if m:
             rho = np.repeat(np.array(dist) - self._d, 2)
             speed = self._repulsion_speeds(en[arm_of[2:]], rho)
@@ -247,6 +242,74 @@ class ApfLawBase(LeafSystem):
         desired[:self._nq] = q_new
         discrete_state.set_value(self._telemetry_index, tel)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+
+    # -- distance backends: (distances, items, witness(item) -> (ka, frame_a, p_BCa, kb, frame_b, p_BCb, n))
+    def _pairs_scene_graph(self, query):
+        """SceneGraph's signed distances (the default)."""
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
+        if pairs and self._geometry is None:
+            self._geometry = self._build_geometry_map(query.inspector())
+        geometry = self._geometry
+
+        def witness(pair):
+            n = pair.nhat_BA_W
+            if not (n[0] == n[0] and n[1] == n[1] and n[2] == n[2]):
+                n = self._touching_normal(query, pair)
+            ka, frame_a, R_a, p_a = geometry[pair.id_A]
+            kb, frame_b, R_b, p_b = geometry[pair.id_B]
+            return ka, frame_a, R_a @ pair.p_ACa + p_a, kb, frame_b, R_b @ pair.p_BCb + p_b, n
+        return [p.distance for p in pairs], pairs, witness
+
+    def _pairs_numpy(self):
+        """The paper's segment distance (Section 3.1) over every left-right capsule pair in one
+        vectorised call (`systems.capsule_distance`); the capsules are read from SceneGraph once."""
+        caps = self._capsules
+        plant, ctx, W = self._plant, self._ctx, self._world
+        ends = [plant.CalcPointsPositions(ctx, frame, P_B, W) for frame, P_B in caps["ends"]]
+        nl = caps["n_left"]
+        A = np.array([e[:, 0] for e in ends[:nl]])[:, None]
+        B = np.array([e[:, 1] for e in ends[:nl]])[:, None]
+        C = np.array([e[:, 0] for e in ends[nl:]])[None]
+        D = np.array([e[:, 1] for e in ends[nl:]])[None]
+        seg, Mw, Nw, k1, k2 = segment_distance(A, B, C, D)
+        signed = seg - caps["r_pair"]
+        flat = np.flatnonzero(signed.ravel() <= self._d + self._p1)
+        nr = signed.shape[1]
+
+        def witness(idx):
+            i, j = divmod(int(idx), nr)
+            n = Mw[i, j] - Nw[i, j]
+            nn = math.sqrt(n @ n)
+            n = n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])  # coincident axes: any direction
+            (fa, Pa), (fb, Pb) = caps["ends"][i], caps["ends"][nl + j]
+            # Witnesses on the axes (M, N) in the body frames: along n their velocities equal the
+            # surface points' ((ω × r n)·n = 0).
+            pa = Pa[:, 0] + k1[i, j] * (Pa[:, 1] - Pa[:, 0])
+            pb = Pb[:, 0] + k2[i, j] * (Pb[:, 1] - Pb[:, 0])
+            return caps["arm"][i], fa, pa, caps["arm"][nl + j], fb, pb, n
+        return signed.ravel()[flat].tolist(), flat, witness
+
+    def use_numpy_distance(self, inspector) -> None:
+        """Switch to the numpy backend; every collision geometry of the arms must be a Capsule."""
+        from pydrake.geometry import Capsule, Role
+        per_arm = ([], [])
+        for gid in inspector.GetAllGeometryIds(Role.kProximity):
+            body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            if body is None or body.index() not in self._body_to_arm:
+                continue
+            shape = inspector.GetShape(gid)
+            if not isinstance(shape, Capsule):
+                raise ValueError(f"numpy distance backend needs capsules, {inspector.GetName(gid)} is not one")
+            X_BG = inspector.GetPoseInFrame(gid)
+            half = 0.5 * shape.length()
+            P_B = np.column_stack([X_BG.multiply([0.0, 0.0, -half]), X_BG.multiply([0.0, 0.0, half])])
+            per_arm[self._body_to_arm[body.index()]].append((body.body_frame(), P_B, shape.radius()))
+        left, right = per_arm
+        r_l = np.array([c[2] for c in left])
+        r_r = np.array([c[2] for c in right])
+        self._capsules = {"ends": [(f, P) for f, P, _ in left + right], "n_left": len(left),
+                          "arm": [0] * len(left) + [1] * len(right), "r_pair": r_l[:, None] + r_r[None, :]}
+        self._backend = "numpy"
 
     def _touching_normal(self, query, pair) -> np.ndarray:
         """Touching shapes give a NaN normal: use the line between the geometries' origins."""

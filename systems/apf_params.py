@@ -21,6 +21,14 @@ def _check(obj, prefix: str, nonneg: tuple[str, ...], positive: tuple[str, ...])
             raise ValueError(f"{prefix}.{f.name} must be non-negative, got {x}")
 
 
+BACKENDS = ("scene_graph", "numpy")
+
+
+def _check_backend(obj, prefix: str) -> None:
+    if obj.distance_backend not in BACKENDS:
+        raise ValueError(f"{prefix}.distance_backend must be one of {', '.join(BACKENDS)}, got {obj.distance_backend!r}")
+
+
 @dataclass
 class VpApfParams:
     """VP-APF (Section 3.3, Algorithms 1–2).
@@ -46,6 +54,8 @@ class VpApfParams:
             edge (so the command stays continuous when the closest pair switches links). 0: the single
             closest pair, Eq 19's p_j, literally (its switches make the command jump); .inf: every
             pair inside p1 with weight 1 (each link's closest point, as Figure 4 draws several).
+        distance_backend: `scene_graph` (SceneGraph's signed distances, the default) or `numpy` (the
+            paper's segment distance of Section 3.1 over all capsule pairs at once); see README.
     """
 
     zeta: float = 6.0
@@ -59,8 +69,10 @@ class VpApfParams:
     disturbance_speed: float = 0.2
     clearance_floor: float = 0.002
     pair_band: float = 0.02
+    distance_backend: str = "scene_graph"
 
     def validate(self, prefix: str = "vp_apf") -> None:
+        _check_backend(self, prefix)
         _check(self, prefix, nonneg=("eta", "n", "damping", "stall_speed", "disturbance_speed", "pair_band"),
                positive=("zeta", "p0", "p1", "goal_factor_cap", "clearance_floor"))
 
@@ -75,7 +87,7 @@ class TApfParams:
         p1: d_0 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 11).
         transpose_gain: k [rad²/m²], q̇ = k (J_Eᵀ F_a + J_mᵀ F_r).
         clearance_floor: [m], smallest ρ used in Eq 12.
-        pair_band: as for VP-APF.
+        pair_band, distance_backend: as for VP-APF.
     """
 
     zeta: float = 6.0
@@ -84,8 +96,10 @@ class TApfParams:
     transpose_gain: float = 1.0
     clearance_floor: float = 0.002
     pair_band: float = 0.02
+    distance_backend: str = "scene_graph"
 
     def validate(self, prefix: str = "t_apf") -> None:
+        _check_backend(self, prefix)
         _check(self, prefix, nonneg=("eta", "pair_band"), positive=("zeta", "p1", "transpose_gain", "clearance_floor"))
 
 

@@ -193,3 +193,44 @@ class TestClosedLoop(unittest.TestCase):
         self.assertFalse(m["collided"])
         self.assertFalse(m["safety_violated"])
         self.assertTrue(m["reached"]["left"] and m["reached"]["right"], m["goal_error_m"])
+
+
+class TestDistanceBackends(unittest.TestCase):
+    """The numpy backend (Section 3.1's segment distance over all capsule pairs) against SceneGraph's."""
+
+    def test_same_closest_points(self):
+        sims = {}
+        for backend in ("scene_graph", "numpy"):
+            sc = load_scenario("paper")
+            sc.vp_apf.distance_backend = backend
+            sc.vp_apf.pair_band = 0.0  # the single closest pair, so the telemetry shows its witnesses
+            sims[backend] = build_simulation(sc)
+        rng = np.random.default_rng(9)
+        compared = 0
+        for _ in range(80):
+            q = rng.uniform(-2.0, 2.0, 12)
+            tels = {b: step_at(s, q)[1] for b, s in sims.items()}
+            d_sg, d_np = tels["scene_graph"][T["distance"]], tels["numpy"][T["distance"]]
+            if not np.isfinite(d_sg):
+                self.assertFalse(np.isfinite(d_np) and d_np < 0.5 - 5e-4)  # both report nothing within d + p1
+                continue
+            # FCL's capsule distance is at most 5e-4 m above the exact one (test_capsule_distance.py).
+            self.assertLessEqual(d_np, d_sg + 1e-9)
+            self.assertAlmostEqual(d_np, d_sg, delta=5e-4)
+            if d_sg > 0.0:
+                # Witness points: numpy reports them on the capsule axes, SceneGraph on the surfaces;
+                # the axis points are the surface points moved by one radius (0.05 m) along the normal.
+                for side in ("left", "right"):
+                    p_sg = tels["scene_graph"][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
+                    p_np = tels["numpy"][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
+                    self.assertLess(np.linalg.norm(p_sg - p_np), 0.05 + 2e-3)
+            compared += 1
+        self.assertGreater(compared, 10)
+
+    def test_numpy_backend_rejects_non_capsules(self):
+        from pydrake.geometry import Box, GeometryInstance, ProximityProperties  # noqa: F401
+        sc = load_scenario("paper")
+        sc.vp_apf.distance_backend = "sphere"
+        from diagrams.scenario import ScenarioError, validate
+        with self.assertRaises(ScenarioError):
+            validate(sc)
