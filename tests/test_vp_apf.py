@@ -234,3 +234,68 @@ class TestDistanceBackends(unittest.TestCase):
         from diagrams.scenario import ScenarioError, validate
         with self.assertRaises(ScenarioError):
             validate(sc)
+
+
+class TestAgainstPlainReference(unittest.TestCase):
+    """The batched, optimised update equals a plain per-pair implementation of Eq 18–23."""
+
+    def reference_qdot(self, sim, q):
+        from pydrake.multibody.tree import JacobianWrtVariable
+        sc, P = sim.scenario, sim.scenario.vp_apf
+        plant, sg = sim.station.plant, sim.station.scene_graph
+        root = sim.simulator.get_mutable_context()
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q)
+        query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(root))
+        inspector = query.inspector()
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, q)
+        W = plant.world_frame()
+
+        def jac(frame, p_B, arm):
+            J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, p_B, W, W)
+            return J[:, arm.v_indices]
+
+        def dls(J, v):
+            return J.T @ np.linalg.solve(J @ J.T + P.damping**2 * np.eye(3), v)
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(sc.safety_distance + P.p1)
+        d_min = min((p.distance for p in pairs), default=np.inf)
+        qd = {}
+        en = {}
+        for arm, goal in zip(sim.station.arms, (sc.goal_left, sc.goal_right)):
+            p_E = arm.ee_frame.CalcPoseInWorld(ctx).translation()
+            e = np.asarray(goal) - p_E
+            en[arm.name] = np.linalg.norm(e)
+            v_att = P.zeta * (e if en[arm.name] < P.p0 else P.p0 * e / en[arm.name])
+            qd[arm.name] = dls(jac(arm.ee_frame, np.zeros(3), arm), v_att)
+        arm_of_body = {b: arm for arm in sim.station.arms for b in arm.body_indices}
+        for p in pairs:
+            if p.distance >= d_min + P.pair_band:
+                continue
+            w = 1.0 - (p.distance - d_min) / P.pair_band
+            rho = max(p.distance - sc.safety_distance, P.clearance_floor)
+            a = 1 / rho - 1 / P.p1
+            for gid, p_G, sign in ((p.id_A, p.p_ACa, 1.0), (p.id_B, p.p_BCb, -1.0)):
+                body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+                arm = arm_of_body[body.index()]
+                g = min(en[arm.name], P.goal_factor_cap)
+                speed = P.eta * a * g**P.n / rho**2 + 0.5 * P.n * P.eta * a * a * g ** (P.n - 1)
+                p_B = inspector.GetPoseInFrame(gid).multiply(p_G)
+                qd[arm.name] = qd[arm.name] + dls(jac(body.body_frame(), p_B, arm), w * speed * sign * p.nhat_BA_W)
+        out = np.zeros(12)
+        for arm in sim.station.arms:
+            v = qd[arm.name]
+            out[arm.v_indices] = v / max(1.0, np.max(np.abs(v) / arm.v_limit))
+        return out
+
+    def test_matches_reference_on_random_configurations(self):
+        sc = load_scenario("paper")
+        sc.vp_apf.disturbance_speed = 0.0
+        sim = build_simulation(sc)
+        rng = np.random.default_rng(21)
+        with_pairs = 0
+        for _ in range(60):
+            q = rng.uniform(-2.0, 2.0, 12)
+            desired, tel = step_at(sim, q)
+            np.testing.assert_allclose(desired[12:] * 1.0, self.reference_qdot(sim, q), atol=1e-9)
+            with_pairs += tel[T["num_pairs"]] > 1
+        self.assertGreater(with_pairs, 5)
