@@ -11,7 +11,7 @@ Usage:
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
 the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
 browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. The metrics are
-printed and, with --json, written to a file. --compare runs hold, quintic, t_apf and vp_apf on the
+printed and, with --json, written to a file. --compare runs hold, quintic, t_apf, vp_apf and diffik_qp on the
 scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and 14 into --plots
 (default out/).
 
@@ -104,7 +104,7 @@ def run_single(args) -> int:
     return 0
 
 
-COMPARE_METHODS = ("hold", "quintic", "t_apf", "vp_apf")
+COMPARE_METHODS = ("hold", "quintic", "t_apf", "vp_apf", "diffik_qp")
 COLUMNS = ("method", "wall_time_s", "iterations", "min_distance_m", "final_distance_m", "goal_error_m",
            "collided", "safety_violated", "reached")
 
