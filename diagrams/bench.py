@@ -160,7 +160,9 @@ _SAMPLER = None
 def run_task(job) -> list[dict]:
     """Worker: build the task (family, index) and run every method on it."""
     global _SAMPLER
+    import logging
     from diagrams.simulation import build_simulation
+    logging.getLogger("drake").setLevel(logging.WARNING)  # the collision checker's INFO line per run
     seed, family, index, methods, duration = job
     base = Scenario(duration=duration)
     if _SAMPLER is None:
