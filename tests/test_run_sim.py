@@ -68,3 +68,17 @@ class TestCli(unittest.TestCase):
                     self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
                     self.assertIn(needle, r.stderr)
                     self.assertNotIn("Traceback", r.stderr)
+
+
+class TestMeshcat(unittest.TestCase):
+    def test_record_writes_a_self_contained_replay_from_localhost(self):
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "replay.html"
+            r = cli("paper", "--method", "hold", "--duration", "0.2", "--record", str(out))
+            self.assertEqual(r.returncode, 0, r.stderr[-1500:])
+            html = out.read_text()
+        self.assertIn("meshcat", html.lower())
+        self.assertGreater(len(html), 100_000)
+        self.assertIn("localhost", r.stderr + r.stdout)  # the server listened on localhost only
+        self.assertNotIn("0.0.0.0", r.stderr + r.stdout)
