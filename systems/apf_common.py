@@ -112,7 +112,8 @@ class ApfLawBase(LeafSystem):
         self._q_upper = np.full(self._nq, np.inf)
         for a in self._arms:
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-        # Geometry id -> (arm index, body frame, R_BG, p_BG); built from the first query's inspector.
+        # Geometry id -> (arm index, body slot), built from the first query's inspector; per body slot:
+        # its frame and the mask of the arm's joints that move it.
         self._geometry = None
         self._slot_of, self._slot_frames, self._slot_masks = {}, [], np.zeros((0, 6))
         self._jacobian_shortcut = True
@@ -228,16 +229,16 @@ class ApfLawBase(LeafSystem):
             if self._jacobian_shortcut:
                 # The witnesses' translational Jacobians from the end-effectors' spatial ones:
                 # J_v(p) = J_v(E) + J_ω(E) × (p − p_E), on the columns of the joints that move p's body.
-                R = np.concatenate((P_Wa, P_Wb)) - P_E[arms_rep]
+                r = np.concatenate((P_Wa, P_Wb)) - P_E[arms_rep]
                 w = Jw[arms_rep]
-                r0, r1, r2 = R[:, 0, None], R[:, 1, None], R[:, 2, None]
+                r0, r1, r2 = r[:, 0, None], r[:, 1, None], r[:, 2, None]
                 Jrep = Jv[arms_rep] + np.stack((w[:, 1] * r2 - w[:, 2] * r1, w[:, 2] * r0 - w[:, 0] * r2,
                                                 w[:, 0] * r1 - w[:, 1] * r0), axis=1)
                 Jrep *= self._slot_masks[np.concatenate((slot_a, slot_b))][:, None, :]
             else:
                 Jrep = np.array([self._witness_jacobian(k, s_, p) for k, s_, p in zip(
                     arms_rep, np.concatenate((slot_a, slot_b)), np.concatenate((P_Wa, P_Wb)))])
-            J = np.concatenate((np.array([JS[0][3:], JS[1][3:]]), Jrep))
+            J = np.concatenate((Jv, Jrep))
             speed = self._repulsion_speeds(en[arms_rep], np.tile(np.array(dist) - self._d, 2))
             if weights is not None:
                 speed *= np.tile(weights, 2)
@@ -255,13 +256,13 @@ class ApfLawBase(LeafSystem):
         tel[22:24] = en
 
         # Eq 21–22 (Jᵀ for T-APF) for every row at once, then the sum of each arm's rows (Eq 23).
-        R = self._map(J, V)
+        rows = self._map(J, V)
         if m:
             S = np.zeros((2, 2 + 2 * m))
             S[arm_of, np.arange(2 + 2 * m)] = 1.0
-            Q = S @ R
+            Q = S @ rows
         else:
-            Q = R
+            Q = rows
         for k in range(2):
             Q[k], tel[20 + k] = self._finish(k, Q[k], en[k], m > 0, context)
         # Joint velocity limits, per arm, direction kept.
