@@ -108,15 +108,13 @@ class ApfLawBase(LeafSystem):
         self._inv_v_limits = 1.0 / np.array([a.v_limit for a in self._arms])
         self._q_identity = bool(np.array_equal(self._q_all, np.arange(self._nq)) and self._nq == self._nv)
         self._inv_dt = 1.0 / self._dt
+        self._arm_rows = np.zeros(2 + 2 * 64, dtype=np.intp)
         self._q_lower = np.full(self._nq, -np.inf)
         self._q_upper = np.full(self._nq, np.inf)
         for a in self._arms:
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-        # Geometry id -> (arm index, body slot), built from the first query's inspector; per body slot:
-        # its frame and the mask of the arm's joints that move it.
+        # Geometry id -> (arm index, body frame, R_BG, p_BG); built from the first query's inspector.
         self._geometry = None
-        self._slot_of, self._slot_frames, self._slot_masks = {}, [], np.zeros((0, 6))
-        self._jacobian_shortcut = True
         self._backend = "scene_graph"
         self._capsules = None
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
@@ -136,47 +134,15 @@ class ApfLawBase(LeafSystem):
 
     # -- geometry maps, built once -------------------------------------------------------------
     def _build_geometry_map(self, inspector) -> dict:
-        """gid -> (arm index, body slot); each body slot has its frame and its arm-column mask."""
         out = {}
         for gid in inspector.GetAllGeometryIds():
             body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is None or body.index() not in self._body_to_arm:
                 continue
-            out[gid] = (self._body_to_arm[body.index()], self._body_slot(body))
+            X_BG = inspector.GetPoseInFrame(gid)
+            out[gid] = (self._body_to_arm[body.index()], body.body_frame(),
+                        X_BG.rotation().matrix(), X_BG.translation())
         return out
-
-    def _body_slot(self, body) -> int:
-        """Index of `body` in the slot tables (made on first use, once per body)."""
-        slot = self._slot_of.get(body.index())
-        if slot is None:
-            plant = self._plant
-            k = self._body_to_arm[body.index()]
-            joints = [plant.get_joint(j) for j in plant.GetJointIndices(self._arms[k].instance)
-                      if plant.get_joint(j).num_velocities() == 1]
-            mask = np.array([float(body.index() in plant.GetBodiesKinematicallyAffectedBy([j.index()]))
-                             for j in joints])
-            slot = len(self._slot_frames)
-            self._slot_of[body.index()] = slot
-            self._slot_frames.append(body.body_frame())
-            self._slot_masks = np.vstack([self._slot_masks, mask]) if len(self._slot_masks) else mask[None]
-            self._jacobian_shortcut &= self._check_shortcut(k, body.body_frame(), mask)
-        return slot
-
-    def _check_shortcut(self, k, frame, mask) -> bool:
-        """True if, for this body, J_v(p) = (J_v(E) + J_ω(E) × (p − p_E)) masked by the columns of the
-        joints that move the body (it is on the end-effector's chain). Checked once against Drake's
-        Jacobian at a random configuration; where it fails the update asks Drake per witness point."""
-        plant, ctx, W = self._plant, self._plant.CreateDefaultContext(), self._world
-        rng = np.random.default_rng(1)
-        plant.SetPositions(ctx, rng.uniform(-1.0, 1.0, self._nq))
-        arm = self._arms[k]
-        p_B = np.array([0.031, -0.027, 0.043])
-        J_ref = plant.CalcJacobianTranslationalVelocity(ctx, _KV, frame, p_B, W, W)[:, self._cols[k]]
-        JS = plant.CalcJacobianSpatialVelocity(ctx, _KV, arm.ee_frame, self._zero3, W, W)[:, self._cols[k]]
-        r = plant.CalcPointsPositions(ctx, frame, p_B, W)[:, 0] - plant.CalcPointsPositions(
-            ctx, arm.ee_frame, self._zero3, W)[:, 0]
-        J = (JS[3:] + np.cross(JS[:3].T, r).T) * mask
-        return bool(np.allclose(J, J_ref, atol=1e-10, rtol=0))
 
     # -- the update -------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
@@ -194,9 +160,9 @@ class ApfLawBase(LeafSystem):
         # Left-vs-right pairs within d + p1 (SceneGraph: station filters + max_distance); of those, the
         # ones within the band of the closest repel (weights: see pair_band).
         if self._backend == "numpy":
-            dist, items, witnesses = self._pairs_numpy()
+            dist, items, witness = self._pairs_numpy()
         else:
-            dist, items, witnesses = self._pairs_scene_graph(query)
+            dist, items, witness = self._pairs_scene_graph(query)
         weights = None
         if dist:
             d_min = min(dist)
@@ -213,56 +179,49 @@ class ApfLawBase(LeafSystem):
         m = len(items)
         tel[0], tel[1], tel[24] = d_min, d_min - self._d, m
 
-        # Rows: 0, 1 the end-effectors (attraction), 2..2+m the A-side witnesses, 2+m..2+2m the B side.
-        JS = [plant.CalcJacobianSpatialVelocity(ctx, KV, arm.ee_frame, z3, W, W)[:, self._cols[k]]
-              for k, arm in enumerate(self._arms)]  # [J_ω; J_v] at each end-effector
-        P_E = np.array([plant.CalcPointsPositions(ctx, arm.ee_frame, z3, W)[:, 0] for arm in self._arms])
-        E = goals - P_E
-        en = np.sqrt((E * E).sum(axis=1))
-        V_att = [self._attraction_speed(E[k], en[k]) for k in range(2)]
+        # One row per end-effector (attraction), then two per repelling pair (one per arm).
+        M = 2 + 2 * m
+        J = np.empty((M, 3, 6))
+        V = np.empty((M, 3))
+        arm_of = self._arm_rows[:M] if M <= len(self._arm_rows) else np.zeros(M, dtype=np.intp)
+        en = np.empty(2)
+        for k, arm in enumerate(self._arms):
+            e = goals[k] - plant.CalcPointsPositions(ctx, arm.ee_frame, z3, W)[:, 0]
+            en[k] = math.sqrt(e @ e)
+            J[k] = plant.CalcJacobianTranslationalVelocity(ctx, KV, arm.ee_frame, z3, W, W)[:, self._cols[k]]
+            V[k] = self._attraction_speed(e, en[k])
+        arm_of[0], arm_of[1] = 0, 1
+        for i, item in enumerate(items):
+            ka, frame_a, p_BCa, kb, frame_b, p_BCb, n = witness(item)
+            ra, rb = 2 + 2 * i, 3 + 2 * i
+            J[ra] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_a, p_BCa, W, W)[:, self._cols[ka]]
+            J[rb] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_b, p_BCb, W, W)[:, self._cols[kb]]
+            V[ra], V[rb] = n, -n
+            arm_of[ra], arm_of[rb] = ka, kb
+            if i == i_min:
+                tel[2 + 3 * ka:5 + 3 * ka] = plant.CalcPointsPositions(ctx, frame_a, p_BCa, W)[:, 0]
+                tel[2 + 3 * kb:5 + 3 * kb] = plant.CalcPointsPositions(ctx, frame_b, p_BCb, W)[:, 0]
         if m:
-            arm_a, slot_a, arm_b, slot_b, P_Wa, P_Wb, N = witnesses(items, dist)
-            arm_of = np.concatenate(([0, 1], arm_a, arm_b))
-            Jv = np.array([JS[0][3:], JS[1][3:]])
-            Jw = np.array([JS[0][:3], JS[1][:3]])
-            arms_rep = np.concatenate((arm_a, arm_b))
-            if self._jacobian_shortcut:
-                # The witnesses' translational Jacobians from the end-effectors' spatial ones:
-                # J_v(p) = J_v(E) + J_ω(E) × (p − p_E), on the columns of the joints that move p's body.
-                r = np.concatenate((P_Wa, P_Wb)) - P_E[arms_rep]
-                w = Jw[arms_rep]
-                r0, r1, r2 = r[:, 0, None], r[:, 1, None], r[:, 2, None]
-                Jrep = Jv[arms_rep] + np.stack((w[:, 1] * r2 - w[:, 2] * r1, w[:, 2] * r0 - w[:, 0] * r2,
-                                                w[:, 0] * r1 - w[:, 1] * r0), axis=1)
-                Jrep *= self._slot_masks[np.concatenate((slot_a, slot_b))][:, None, :]
-            else:
-                Jrep = np.array([self._witness_jacobian(k, s_, p) for k, s_, p in zip(
-                    arms_rep, np.concatenate((slot_a, slot_b)), np.concatenate((P_Wa, P_Wb)))])
-            J = np.concatenate((Jv, Jrep))
-            speed = self._repulsion_speeds(en[arms_rep], np.tile(np.array(dist) - self._d, 2))
+            rho = np.repeat(np.array(dist) - self._d, 2)
+            speed = self._repulsion_speeds(en[arm_of[2:]], rho)
             if weights is not None:
-                speed *= np.tile(weights, 2)
-            V = np.concatenate((V_att, np.concatenate((N, -N)) * speed[:, None]))
-            ca, cb = 2 + i_min, 2 + m + i_min
-            ka, kb = arm_of[ca], arm_of[cb]
-            tel[2 + 3 * ka:5 + 3 * ka] = P_Wa[i_min]
-            tel[2 + 3 * kb:5 + 3 * kb] = P_Wb[i_min]
-            tel[14 + 3 * ka:17 + 3 * ka] = V[ca]
-            tel[14 + 3 * kb:17 + 3 * kb] = V[cb]
-        else:
-            J = np.array([JS[0][3:], JS[1][3:]])
-            V = np.array(V_att)
+                speed *= np.repeat(weights, 2)
+            V[2:] *= speed[:, None]
+            c = 2 + 2 * i_min
+            for row in (c, c + 1):
+                k = arm_of[row]
+                tel[14 + 3 * k:17 + 3 * k] = V[row]
         tel[8:14] = V[:2].ravel()
         tel[22:24] = en
 
         # Eq 21–22 (Jᵀ for T-APF) for every row at once, then the sum of each arm's rows (Eq 23).
-        rows = self._map(J, V)
+        R = self._map(J, V)
         if m:
-            S = np.zeros((2, 2 + 2 * m))
-            S[arm_of, np.arange(2 + 2 * m)] = 1.0
-            Q = S @ rows
+            S = np.zeros((2, M))
+            S[arm_of, np.arange(M)] = 1.0
+            Q = S @ R
         else:
-            Q = rows
+            Q = R
         for k in range(2):
             Q[k], tel[20 + k] = self._finish(k, Q[k], en[k], m > 0, context)
         # Joint velocity limits, per arm, direction kept.
@@ -284,16 +243,7 @@ class ApfLawBase(LeafSystem):
         discrete_state.set_value(self._telemetry_index, tel)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
-    def _witness_jacobian(self, k, slot, p_W):
-        """Drake's translational Jacobian at world point p_W of a body slot (used where the
-        end-effector shortcut does not apply)."""
-        plant, ctx, W = self._plant, self._ctx, self._world
-        frame = self._slot_frames[slot]
-        p_B = frame.CalcPoseInWorld(ctx).inverse().multiply(p_W)
-        return plant.CalcJacobianTranslationalVelocity(ctx, _KV, frame, p_B, W, W)[:, self._cols[k]]
-
-    # -- distance backends: (distances, items, witnesses(items, distances) -> arrays of
-    #    (arm_a, slot_a, arm_b, slot_b, p_W witness A, p_W witness B, unit normal from B to A))
+    # -- distance backends: (distances, items, witness(item) -> (ka, frame_a, p_BCa, kb, frame_b, p_BCb, n))
     def _pairs_scene_graph(self, query):
         """SceneGraph's signed distances (the default)."""
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
@@ -301,24 +251,14 @@ class ApfLawBase(LeafSystem):
             self._geometry = self._build_geometry_map(query.inspector())
         geometry = self._geometry
 
-        def witnesses(items, dist):
-            ka, sa, kb, sb, pw, ns = [], [], [], [], [], []
-            for pair in items:
-                a, b = geometry[pair.id_A], geometry[pair.id_B]
-                ka.append(a[0])
-                sa.append(a[1])
-                kb.append(b[0])
-                sb.append(b[1])
-                pw.append(query.GetPoseInWorld(pair.id_A).multiply(pair.p_ACa))
-                ns.append(pair.nhat_BA_W)
-            N = np.array(ns)
-            P_Wa = np.array(pw)
-            if np.isnan(N).any():
-                for i in np.flatnonzero(np.isnan(N).any(axis=1)):
-                    N[i] = self._touching_normal(query, items[i])
-            # Drake's witnesses satisfy p_WCa − p_WCb = distance · nhat_BA_W (also when penetrating).
-            return ka, sa, kb, sb, P_Wa, P_Wa - np.array(dist)[:, None] * N, N
-        return [p.distance for p in pairs], pairs, witnesses
+        def witness(pair):
+            n = pair.nhat_BA_W
+            if not (n[0] == n[0] and n[1] == n[1] and n[2] == n[2]):
+                n = self._touching_normal(query, pair)
+            ka, frame_a, R_a, p_a = geometry[pair.id_A]
+            kb, frame_b, R_b, p_b = geometry[pair.id_B]
+            return ka, frame_a, R_a @ pair.p_ACa + p_a, kb, frame_b, R_b @ pair.p_BCb + p_b, n
+        return [p.distance for p in pairs], pairs, witness
 
     def _pairs_numpy(self):
         """The paper's segment distance (Section 3.1) over every left-right capsule pair in one
@@ -331,21 +271,23 @@ class ApfLawBase(LeafSystem):
         B = np.array([e[:, 1] for e in ends[:nl]])[:, None]
         C = np.array([e[:, 0] for e in ends[nl:]])[None]
         D = np.array([e[:, 1] for e in ends[nl:]])[None]
-        seg, Mw, Nw, _, _ = segment_distance(A, B, C, D)
+        seg, Mw, Nw, k1, k2 = segment_distance(A, B, C, D)
         signed = seg - caps["r_pair"]
         flat = np.flatnonzero(signed.ravel() <= self._d + self._p1)
         nr = signed.shape[1]
 
-        def witnesses(items, dist):
-            i, j = np.divmod(np.asarray(items), nr)
-            # Witnesses on the axes (M, N): along the normal their velocities equal the surface
-            # points' ((ω × r n)·n = 0).
-            P_Wa, P_Wb = Mw[i, j], Nw[i, j]
-            N = P_Wa - P_Wb
-            nn = np.sqrt((N * N).sum(axis=1))
-            N = np.where(nn[:, None] > 1e-12, N / np.where(nn > 1e-12, nn, 1.0)[:, None], [0.0, 0.0, 1.0])
-            return (caps["arm"][i], caps["slot"][i], caps["arm"][nl + j], caps["slot"][nl + j], P_Wa, P_Wb, N)
-        return signed.ravel()[flat].tolist(), flat, witnesses
+        def witness(idx):
+            i, j = divmod(int(idx), nr)
+            n = Mw[i, j] - Nw[i, j]
+            nn = math.sqrt(n @ n)
+            n = n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])  # coincident axes: any direction
+            (fa, Pa), (fb, Pb) = caps["ends"][i], caps["ends"][nl + j]
+            # Witnesses on the axes (M, N) in the body frames: along n their velocities equal the
+            # surface points' ((ω × r n)·n = 0).
+            pa = Pa[:, 0] + k1[i, j] * (Pa[:, 1] - Pa[:, 0])
+            pb = Pb[:, 0] + k2[i, j] * (Pb[:, 1] - Pb[:, 0])
+            return caps["arm"][i], fa, pa, caps["arm"][nl + j], fb, pb, n
+        return signed.ravel()[flat].tolist(), flat, witness
 
     def use_numpy_distance(self, inspector) -> None:
         """Switch to the numpy backend; every collision geometry of the arms must be a Capsule."""
@@ -361,14 +303,12 @@ class ApfLawBase(LeafSystem):
             X_BG = inspector.GetPoseInFrame(gid)
             half = 0.5 * shape.length()
             P_B = np.column_stack([X_BG.multiply([0.0, 0.0, -half]), X_BG.multiply([0.0, 0.0, half])])
-            per_arm[self._body_to_arm[body.index()]].append((body.body_frame(), P_B, shape.radius(),
-                                                             self._body_slot(body)))
+            per_arm[self._body_to_arm[body.index()]].append((body.body_frame(), P_B, shape.radius()))
         left, right = per_arm
         r_l = np.array([c[2] for c in left])
         r_r = np.array([c[2] for c in right])
-        self._capsules = {"ends": [(f, P) for f, P, _, _ in left + right], "n_left": len(left),
-                          "arm": np.array([0] * len(left) + [1] * len(right)),
-                          "slot": np.array([c[3] for c in left + right]), "r_pair": r_l[:, None] + r_r[None, :]}
+        self._capsules = {"ends": [(f, P) for f, P, _ in left + right], "n_left": len(left),
+                          "arm": [0] * len(left) + [1] * len(right), "r_pair": r_l[:, None] + r_r[None, :]}
         self._backend = "numpy"
 
     def _touching_normal(self, query, pair) -> np.ndarray:

@@ -49,11 +49,11 @@ class VpApfParams:
         disturbance_speed: [rad/s], size of the random joint-speed disturbance added to joints 1–3 of a
             stuck arm (Algorithm 1's `0.001*ones(3,1)` per iteration; 0.2 rad/s × 5 ms = 0.001 rad).
         clearance_floor: [m], smallest ρ used in Eq 20 (keeps the repulsion finite at or inside d).
-        pair_band: [m], which left-right pairs repel: every pair whose distance is within pair_band
-            of the closest pair's, weighted 1 at the closest and falling linearly to 0 at the band's
-            edge (so the command stays continuous when the closest pair switches links). 0: the single
-            closest pair, Eq 19's p_j, literally (its switches make the command jump); .inf: every
-            pair inside p1 with weight 1 (each link's closest point, as Figure 4 draws several).
+        pair_band: [m], which left-right pairs repel: those whose distance is within pair_band of the
+            closest pair's, weighted 1 at the closest and falling linearly to 0 at the band's edge
+            (continuous when the closest pair switches links). .inf: every pair inside p1, weight 1
+            (each link's closest point, as Figure 4 draws several; smoothest, costliest). 0: the single
+            closest pair, Eq 19's p_j, literally (its switches make the command jump).
         distance_backend: `scene_graph` (SceneGraph's signed distances, the default) or `numpy` (the
             paper's segment distance of Section 3.1 over all capsule pairs at once); see README.
     """

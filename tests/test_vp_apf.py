@@ -299,18 +299,3 @@ class TestAgainstPlainReference(unittest.TestCase):
             np.testing.assert_allclose(desired[12:] * 1.0, self.reference_qdot(sim, q), atol=1e-9)
             with_pairs += tel[T["num_pairs"]] > 1
         self.assertGreater(with_pairs, 5)
-
-    def test_jacobian_shortcut_equals_drakes_jacobians(self):
-        sims = []
-        for shortcut in (True, False):
-            sc = load_scenario("paper")
-            sc.vp_apf.disturbance_speed = 0.0
-            sim = build_simulation(sc)
-            step_at(sim, np.zeros(12))  # builds the geometry map
-            sim.controller._jacobian_shortcut = shortcut
-            sims.append(sim)
-        self.assertTrue(sims[0].controller._jacobian_shortcut)
-        rng = np.random.default_rng(4)
-        for _ in range(30):
-            q = rng.uniform(-2.0, 2.0, 12)
-            np.testing.assert_allclose(step_at(sims[0], q)[0], step_at(sims[1], q)[0], atol=1e-9)
