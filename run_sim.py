@@ -11,9 +11,9 @@ Usage:
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
 the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
 browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. The metrics are
-printed and, with --json, written to a file. --compare runs hold, quintic, t_apf, vp_apf and diffik_qp on the
-scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and 14 into --plots
-(default out/).
+printed and, with --json, written to a file. --compare runs hold, quintic, t_apf, vp_apf and
+diffik_qp on the scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and
+14 into --plots (default out/). `bench` is the randomized safety benchmark, `perf` the speed one.
 
 Exit codes: 0 success, 2 bad input (one line on stderr naming the problem).
 """
@@ -77,7 +77,8 @@ def run_single(args) -> int:
     meshcat = None
     if args.meshcat or args.record:
         from pydrake.geometry import Meshcat, MeshcatParams
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=0 if not args.meshcat else 7000))
+        # localhost only; --meshcat takes the first free port of 7000–7099, --record any free port.
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=None if args.meshcat else 0))
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
     sim = build_simulation(sc, meshcat=meshcat)
