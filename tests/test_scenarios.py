@@ -67,3 +67,14 @@ class TestScenarios(unittest.TestCase):
             sim.run()
             traj.append(sim.logs()["state"].data()[:12])
         self.assertLess(np.abs(traj[0] - traj[1]).max(), 1e-9)
+
+    def test_desired_state_respects_joint_limits(self):
+        for method in ("vp_apf", "t_apf", "diffik_qp"):
+            with self.subTest(method):
+                sim, _ = run("paper", method, duration=3.0)
+                des = sim.logs()["desired"].data()
+                for arm in sim.station.arms:
+                    v = des[12 + arm.v_indices]
+                    q = des[arm.q_indices]
+                    self.assertTrue(np.all(np.abs(v) <= arm.v_limit[:, None] + 1e-9))
+                    self.assertTrue(np.all(q >= arm.q_lower[:, None] - 1e-12) and np.all(q <= arm.q_upper[:, None] + 1e-12))
