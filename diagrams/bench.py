@@ -65,8 +65,11 @@ class _Sampler:
         s = np.linspace(0.0, 1.0, n)
         return min(self.f.distance(q0 + (10 * u**3 - 15 * u**4 + 6 * u**5) * (q1 - q0)) for u in s)
 
-    def ik_goal(self, q0, goals, rng):
+    def ik_goal(self, q0, goals):
+        """The goal configuration the quintic will use: the same IK, seeds and generator as
+        `diagrams.simulation.check_goals`, so a task it accepts is one every run accepts."""
         from diagrams.simulation import solve_goal_ik
+        rng = np.random.default_rng(self.base.seed)
         q = q0.copy()
         for arm, g in zip(self.arms, goals):
             sol = solve_goal_ik(self.plant, arm, g, q0, rng)
@@ -97,14 +100,13 @@ def make_task(sampler: _Sampler, seed: int, family: str, index: int, max_tries: 
             gap = rng.uniform(0.3, 0.9) * (d + 2 * sampler.radius)  # < d + 2r: provably conflicting
             g_right = g_left + gap * u / np.linalg.norm(u)
             goals = [g_left, g_right]
-            if sampler.ik_goal(q0, goals, rng) is None:
+            if sampler.ik_goal(q0, goals) is None:
                 continue  # a goal out of reach
             witness = None
         else:
             witness = sampler.safe_config(rng, d)  # a safe goal configuration: feasibility witness
             goals = sampler.ee(witness)
-            # The same IK (and generator) as the quintic's `check_goals`, so its path is the one checked.
-            q_ik = sampler.ik_goal(q0, goals, np.random.default_rng(sampler.base.seed))
+            q_ik = sampler.ik_goal(q0, goals)  # the quintic's own goal configuration: its path is checked
             if q_ik is None:
                 continue
             m = sampler.straight_path_min_distance(q0, q_ik)

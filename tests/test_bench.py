@@ -32,8 +32,8 @@ class TestTaskGenerator(unittest.TestCase):
                     q0 = np.r_[task["q0_left"], task["q0_right"]]
                     self.assertGreaterEqual(s.f.distance(q0), d)  # the start is safe
                     goals = [np.array(task["goal_left"]), np.array(task["goal_right"])]
-                    q_ik = s.ik_goal(q0, goals, np.random.default_rng(0))
-                    self.assertIsNotNone(q_ik)  # both goals reachable
+                    q_ik = s.ik_goal(q0, goals)
+                    self.assertIsNotNone(q_ik)  # both goals reachable, by the runs' own check
                     for p, g in zip(s.ee(q_ik), goals):
                         np.testing.assert_allclose(p, g, atol=2e-4)
                     if fam == "conflicting":
