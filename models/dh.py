@@ -15,7 +15,6 @@ Everything in this module is plain numpy; `models.generate` turns the same table
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -183,7 +182,3 @@ def link_segment(arm: ArmSpec, i: int) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(3), np.array([arm.tool_length, 0.0, 0.0])
     nxt = arm.dh[i]
     return np.zeros(3), np.array([nxt.a, -np.sin(nxt.alpha) * nxt.d, np.cos(nxt.alpha) * nxt.d])
-
-
-def as_dict(spec) -> dict:
-    return dataclasses.asdict(spec)

@@ -108,7 +108,6 @@ class ApfLawBase(LeafSystem):
         self._inv_v_limits = 1.0 / np.array([a.v_limit for a in self._arms])
         self._q_identity = bool(np.array_equal(self._q_all, np.arange(self._nq)) and self._nq == self._nv)
         self._inv_dt = 1.0 / self._dt
-        self._arm_rows = np.zeros(2 + 2 * 64, dtype=np.intp)
         self._q_lower = np.full(self._nq, -np.inf)
         self._q_upper = np.full(self._nq, np.inf)
         for a in self._arms:
@@ -183,7 +182,7 @@ class ApfLawBase(LeafSystem):
         M = 2 + 2 * m
         J = np.empty((M, 3, 6))
         V = np.empty((M, 3))
-        arm_of = self._arm_rows[:M] if M <= len(self._arm_rows) else np.zeros(M, dtype=np.intp)
+        arm_of = np.empty(M, dtype=np.intp)
         en = np.empty(2)
         for k, arm in enumerate(self._arms):
             e = goals[k] - plant.CalcPointsPositions(ctx, arm.ee_frame, z3, W)[:, 0]
@@ -335,7 +334,3 @@ class ApfLawBase(LeafSystem):
         if en < self._tol:
             return qd, MODE_REACHED
         return qd, MODE_REPULSING if repulsing else MODE_FREE
-
-
-def _distance(pair) -> float:
-    return pair.distance

@@ -4,7 +4,7 @@ import unittest
 
 import numpy as np
 from hypothesis import given, settings, strategies as st
-from pydrake.geometry import Capsule, ProximityProperties, SceneGraph
+from pydrake.geometry import Capsule, ProximityProperties
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig

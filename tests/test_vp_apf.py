@@ -227,8 +227,7 @@ class TestDistanceBackends(unittest.TestCase):
             compared += 1
         self.assertGreater(compared, 10)
 
-    def test_numpy_backend_rejects_non_capsules(self):
-        from pydrake.geometry import Box, GeometryInstance, ProximityProperties  # noqa: F401
+    def test_unknown_backend_is_rejected(self):
         sc = load_scenario("paper")
         sc.vp_apf.distance_backend = "sphere"
         from diagrams.scenario import ScenarioError, validate
