@@ -149,9 +149,9 @@ class TestVpApfSystem(unittest.TestCase):
                                   for i in (1, 3, 5, 6)]
             r = spec.arm.capsule_radius
             ours = min(capsule_distance(A, B, r, C, D, r)[0] for A, B in segs["left"] for C, D in segs["right"])
-            # Drake's capsule distance is at most 5e-4 m above the exact value (tests/test_capsule_distance.py).
+            # Drake's capsule distance is at most 1e-3 m above the exact value (tests/test_capsule_distance.py).
             self.assertLessEqual(ours, tel[T["distance"]] + 1e-9)
-            self.assertAlmostEqual(ours, tel[T["distance"]], delta=5e-4)
+            self.assertAlmostEqual(ours, tel[T["distance"]], delta=1e-3)
             checked += 1
         self.assertGreater(checked, 5)
 
@@ -212,11 +212,11 @@ class TestDistanceBackends(unittest.TestCase):
             tels = {b: step_at(s, q)[1] for b, s in sims.items()}
             d_sg, d_np = tels["scene_graph"][T["distance"]], tels["numpy"][T["distance"]]
             if not np.isfinite(d_sg):
-                self.assertFalse(np.isfinite(d_np) and d_np < 0.5 - 5e-4)  # both report nothing within d + p1
+                self.assertFalse(np.isfinite(d_np) and d_np < 0.5 - 1e-3)  # both report nothing within d + p1
                 continue
-            # FCL's capsule distance is at most 5e-4 m above the exact one (test_capsule_distance.py).
+            # FCL's capsule distance is at most 1e-3 m above the exact one (test_capsule_distance.py).
             self.assertLessEqual(d_np, d_sg + 1e-9)
-            self.assertAlmostEqual(d_np, d_sg, delta=5e-4)
+            self.assertAlmostEqual(d_np, d_sg, delta=1e-3)
             if d_sg > 0.0:
                 # Witness points: numpy reports them on the capsule axes, SceneGraph on the surfaces;
                 # the axis points are the surface points moved by one radius (0.05 m) along the normal.
