@@ -6,11 +6,15 @@ warm-up, repeated; medians with their spread, and the ratios the project's speed
   3. VP-APF step ≤ 0.5 × diffik_qp step;
   4. T-APF step no slower than VP-APF's.
 
+Two VP-APF variants are timed alongside: every pair inside p1 repelling (`pair_band: .inf`) and the
+numpy distance backend (`distance_backend: numpy`).
+
 Timings are measurements of this machine and are never asserted in a test.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import sys
@@ -20,12 +24,19 @@ import numpy as np
 from diagrams.scenario import load_scenario
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "diffik_qp")
+# VP-APF variants timed alongside (not targets): every pair repels, and the numpy distance backend.
+VARIANTS = {"vp_apf[pair_band=.inf]": ("vp_apf", "pair_band", math.inf),
+            "vp_apf[distance_backend=numpy]": ("vp_apf", "distance_backend", "numpy")}
+RUNS = PERF_METHODS + tuple(VARIANTS)
 
 
-def _one(name: str, method: str, duration: float | None = None) -> dict:
+def _one(name: str, run: str, duration: float | None = None) -> dict:
     from diagrams.simulation import build_simulation
     sc = load_scenario(name)
+    method, field, value = VARIANTS.get(run, (run, None, None))
     sc.method = method
+    if field is not None:
+        setattr(sc.vp_apf, field, value)
     return build_simulation(sc).run(duration)
 
 
@@ -36,14 +47,14 @@ def _stats(xs) -> dict:
 
 
 def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) -> dict:
-    for m in PERF_METHODS:  # warm-up: imports, first-call costs, caches
+    for m in RUNS:  # warm-up: imports, first-call costs, caches
         _one(scenario, m, duration=0.5)
-    runs = {m: [] for m in PERF_METHODS}
+    runs = {m: [] for m in RUNS}
     for r in range(repeat):
-        for m in PERF_METHODS:  # interleaved, so that drifts of the machine hit every method alike
+        for m in RUNS:  # interleaved, so that drifts of the machine hit every method alike
             runs[m].append(_one(scenario, m))
             if progress:
-                sys.stderr.write(f"\rrepeat {r + 1}/{repeat} {m:10s}")
+                sys.stderr.write(f"\rrepeat {r + 1}/{repeat} {m:32s}")
                 sys.stderr.flush()
     if progress:
         sys.stderr.write("\n")

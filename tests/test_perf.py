@@ -8,7 +8,7 @@ from diagrams import perf
 class TestPerf(unittest.TestCase):
     def test_result_has_every_method_and_target(self):
         r = perf.run_perf(repeat=1, progress=False)
-        self.assertEqual(set(r["methods"]), set(perf.PERF_METHODS))
+        self.assertEqual(set(r["methods"]), set(perf.RUNS))
         self.assertEqual(set(r["targets"]), {"vp_apf_step_median_us", "vp_apf_step_p99_us", "wall_vp_apf_over_hold",
                                              "step_vp_apf_over_diffik_qp", "step_t_apf_over_vp_apf"})
         for t in r["targets"].values():
