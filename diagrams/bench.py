@@ -68,14 +68,13 @@ class _Sampler:
     def ik_goal(self, q0, goals):
         """The goal configuration the quintic will use: the same IK, seeds and generator as
         `diagrams.simulation.check_goals`, so a task it accepts is one every run accepts."""
-        from diagrams.simulation import solve_goal_ik
-        rng = np.random.default_rng(self.base.seed)
+        from diagrams.simulation import solve_goals_ik
+        solutions = solve_goals_ik(self.plant, self.arms, q0, goals, self.base.seed)
+        if any(sol is None for sol in solutions.values()):
+            return None
         q = q0.copy()
-        for arm, g in zip(self.arms, goals):
-            sol = solve_goal_ik(self.plant, arm, g, q0, rng)
-            if sol is None:
-                return None
-            q[arm.q_indices] = sol
+        for arm in self.arms:
+            q[arm.q_indices] = solutions[arm.name]
         return q
 
 

@@ -14,7 +14,7 @@ from pydrake.systems.framework import BusValue
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, MatrixGain
 
 from diagrams.scenario import Scenario
-from diagrams.station import DualArmStation, add_robot, arm_handles, filter_all_but_inter_arm_pairs, selection
+from diagrams.station import DualArmStation, load_dual_arm, selection
 from systems.diffik_integrator import DiffIkIntegrator
 
 POSITION_ONLY = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])  # [rotation; translation] mask
@@ -23,10 +23,7 @@ POSITION_ONLY = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])  # [rotation; translati
 def make_collision_checker(scenario: Scenario):
     """A SceneGraphCollisionChecker over both arms, with the station's filters (left-vs-right only)."""
     rb = RobotDiagramBuilder(time_step=0.0)
-    add_robot(rb.plant(), scenario)
-    rb.plant().Finalize()
-    arms = arm_handles(rb.plant(), scenario)
-    filter_all_but_inter_arm_pairs(rb.plant(), rb.scene_graph(), arms)
+    arms = load_dual_arm(rb.plant(), rb.scene_graph(), scenario)
     model = rb.Build()
     return SceneGraphCollisionChecker(model=model, robot_model_instances=[a.instance for a in arms],
                                       edge_step_size=0.05, env_collision_padding=0.0, self_collision_padding=0.0), arms

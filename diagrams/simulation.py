@@ -71,15 +71,20 @@ def solve_goal_ik(plant, arm, goal, q_seed, rng, tries: int = 12, tol: float = 1
     return None
 
 
+def solve_goals_ik(plant, arms, q0, goals, seed: int) -> dict:
+    """Per arm, the IK solution for its goal (None where out of reach), from seed q0 and a generator
+    seeded with `seed`: the one goal IK of the project (the runs' check and the benchmark's)."""
+    rng = np.random.default_rng(seed)
+    return {arm.name: solve_goal_ik(plant, arm, goal, q0, rng) for arm, goal in zip(arms, goals)}
+
+
 def check_goals(station: DualArmStation, scenario: Scenario) -> dict:
     """Raise ScenarioError for a goal that no joint configuration reaches; return the IK solutions."""
-    rng = np.random.default_rng(scenario.seed)
-    solutions = {}
-    for arm, goal in zip(station.arms, (scenario.goal_left, scenario.goal_right)):
-        q = solve_goal_ik(station.plant, arm, goal, station.q0, rng)
-        if q is None:
+    goals = (scenario.goal_left, scenario.goal_right)
+    solutions = solve_goals_ik(station.plant, station.arms, station.q0, goals, scenario.seed)
+    for arm, goal in zip(station.arms, goals):
+        if solutions[arm.name] is None:
             raise ScenarioError(f"goal_{arm.name} {list(goal)} is out of reach of the {arm.name} arm")
-        solutions[arm.name] = q
     return solutions
 
 

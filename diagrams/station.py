@@ -96,6 +96,16 @@ def filter_all_but_inter_arm_pairs(plant, scene_graph, arms) -> None:
         manager.Apply(CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(bodies)))
 
 
+def load_dual_arm(plant, scene_graph, scenario: Scenario):
+    """Parse the robot, finalize the plant, apply the collision filters; returns the arm handles.
+    Every plant of the project (station, stand-alone, the QP peer's collision checker) is made here."""
+    add_robot(plant, scenario)
+    plant.Finalize()
+    arms = arm_handles(plant, scenario)
+    filter_all_but_inter_arm_pairs(plant, scene_graph, arms)
+    return arms
+
+
 def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
     q0 = np.zeros(plant.num_positions())
     for arm, q in zip(arms, (scenario.q0_left, scenario.q0_right)):
@@ -129,10 +139,7 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     """Add plant, SceneGraph, PIDs, gravity feed-forward and loggers to `builder`."""
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.time_step, discrete_contact_approximation="sap"), builder)
-    add_robot(plant, scenario)
-    plant.Finalize()
-    arms = arm_handles(plant, scenario)
-    filter_all_but_inter_arm_pairs(plant, scene_graph, arms)
+    arms = load_dual_arm(plant, scene_graph, scenario)
     q0 = initial_positions(plant, arms, scenario)
     nq, nv = plant.num_positions(), plant.num_velocities()
 
@@ -183,8 +190,5 @@ def make_plant(scenario: Scenario, time_step: float = 0.0):
     """A stand-alone (plant, scene_graph, diagram, arms) for kinematics, IK and tests."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=time_step), builder)
-    add_robot(plant, scenario)
-    plant.Finalize()
-    arms = arm_handles(plant, scenario)
-    filter_all_but_inter_arm_pairs(plant, scene_graph, arms)
+    arms = load_dual_arm(plant, scene_graph, scenario)
     return plant, scene_graph, builder.Build(), arms
