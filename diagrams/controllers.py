@@ -40,11 +40,14 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
     params = getattr(scenario, scenario.method, None)
-    if getattr(params, "distance_backend", "scene_graph") == "numpy":
-        try:
-            law.use_numpy_distance(station.scene_graph.model_inspector())
-        except ValueError as e:
-            raise ScenarioError(str(e)) from None
+    inspector = station.scene_graph.model_inspector()
+    try:
+        if hasattr(law, "bind_geometry"):
+            law.bind_geometry(inspector)
+        if getattr(params, "distance_backend", "scene_graph") == "numpy":
+            law.use_numpy_distance(inspector)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
     builder.AddNamedSystem(scenario.method, law)
     if law.HasInputPort("estimated_state"):
         builder.Connect(station.state_output, law.GetInputPort("estimated_state"))

@@ -6,16 +6,22 @@
   outputs: `desired_state` (the PIDs' [q; v], in the plant's order), `telemetry` (see TELEMETRY);
 and computes everything in one periodic discrete update (never in an output callback: STYLE.md).
 
-The per-step path is kept short:
-  - one SceneGraph signed-distance query with `max_distance = d + p1`: the station's filters leave only
-    left-vs-right pairs, and the distance bound only those that repel;
-  - one kinematics update of a scratch plant context made once here;
-  - per arm, one end-effector pose and Jacobian;
-  - per body that holds witness points, one translational Jacobian call for all of them, the points
-    taken in the body frame from the geometry-to-body poses mapped once (no world poses, no name
-    lookups);
-  - one batched mapping of every attraction and repulsion speed to joint speeds (Eq 21–22 at once).
-Subclasses give the law: `_attraction_speed`, `_repulsion_speeds`, `_map`, `_finish`.
+The per-step path is a fixed, short list of Drake calls and batched numpy operations:
+  - one SceneGraph signed-distance query. The station's filters leave only left-vs-right pairs; the
+    distance bound is d + p1, tightened to the previous closest distance + pair_band + 1 cm and
+    re-queried at d + p1 whenever the tight answer cannot be shown complete (so the pairs are exactly
+    those of the d + p1 query, only fewer are wrapped for Python);
+  - per repelling pair five reads (the two geometry ids, the normal, one witness point, one
+    geometry pose), nothing else in Python per pair;
+  - one kinematics update of a scratch plant context made once here, and per arm one end-effector
+    position and one spatial Jacobian J_E = [J_ω; J_v] (Drake);
+  - every witness point's translational Jacobian from its arm's J_E by the rigid-body shift
+        J_v(p) = (J_v(E) − [p − p_E]× J_ω) ⊙ mask_body,
+    mask_body the joints that move the body (exact for a body on the chain to E; `bind_geometry`
+    checks that against Drake's own Jacobian at the point and refuses other robots);
+  - one batched mapping of every attraction and repulsion speed to joint speeds (Eq 21–22: one
+    batched 3×3 solve for VP-APF's damped inverses) and one matrix product for the sums (Eq 23).
+Subclasses give the law: `_attraction_gain`, `_repulsion_coefficients`, `_map`, `_finish`.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import QueryObject
+from pydrake.geometry import QueryObject, Role
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -39,29 +45,26 @@ TELEMETRY = (["distance", "clearance"]
              + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs"])
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
 _KV = JacobianWrtVariable.kV
+# [r]× as a linear map of r: (r @ _SKEW).reshape(3, 3) is the cross-product matrix of r.
+_SKEW = np.zeros((3, 9))
+for (_i, _j), (_k, _s) in {(0, 1): (2, -1.0), (0, 2): (1, 1.0), (1, 0): (2, 1.0), (1, 2): (0, -1.0),
+                           (2, 0): (1, -1.0), (2, 1): (0, 1.0)}.items():
+    _SKEW[_k, 3 * _i + _j] = _s
+# The tight distance bound's allowance for motion between two updates [m] (see module docstring).
+HINT_MARGIN = 0.01
 
 
 def damped_pinv_apply(J: np.ndarray, v: np.ndarray, damping: float) -> np.ndarray:
     """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (finite at singular poses).
 
     J may be one (3, n) Jacobian with v (3,), or a stack (M, 3, n) with v (M, 3): the result is then
-    the (M, n) rows J_i⁺ v_i. Each 3×3 system is solved in closed form (adjugate over determinant;
-    J Jᵀ + λ² I is symmetric positive definite with det ≥ λ⁶) on Python floats: for the few rows of
-    one step that is 3× cheaper than numpy.linalg.solve's per-call overhead (measured)."""
+    the (M, n) rows J_i⁺ v_i, from one batched solve (J Jᵀ + λ² I is symmetric positive definite)."""
     if J.ndim == 2:
         return damped_pinv_apply(J[None], v[None], damping)[0]
-    l2 = damping * damping
-    y = []
-    for ((a, b, c), (_, d, e), (_, _, f)), (v0, v1, v2) in zip((J @ J.transpose(0, 2, 1)).tolist(), v.tolist()):
-        a += l2
-        d += l2
-        f += l2
-        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-        c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
-        det = a * c00 + b * c01 + c * c02
-        y.append(((c00 * v0 + c01 * v1 + c02 * v2) / det, (c01 * v0 + c11 * v1 + c12 * v2) / det,
-                  (c02 * v0 + c12 * v1 + c22 * v2) / det))
-    return np.einsum("mij,mi->mj", J, np.array(y))
+    Jt = J.transpose(0, 2, 1)
+    A = J @ Jt
+    A += (damping * damping) * np.eye(J.shape[1])
+    return (Jt @ np.linalg.solve(A, v[:, :, None]))[:, :, 0]
 
 
 def _columns(indices: np.ndarray):
@@ -86,10 +89,11 @@ class ApfLawBase(LeafSystem):
         pair_band: [m], the pairs that repel are those within pair_band of the closest pair's
             distance, weighted w = 1 − (d_i − d_min)/pair_band (see VpApfParams.pair_band): 0 is the
             single closest pair of Eq 19, inf every pair inside the influence distance.
+        clearance_floor: [m], the smallest ρ used in the repulsion.
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, pair_band: float = 0.0):
+                 goal_tolerance, q0, pair_band: float = 0.0, clearance_floor: float = 0.002):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -99,11 +103,14 @@ class ApfLawBase(LeafSystem):
         self._goals = np.asarray(goals, dtype=float).reshape(2, 3)
         self._d = float(safety_distance)
         self._p1 = float(influence_distance)
+        self._bound = self._d + self._p1
         self._dt = float(control_period)
         self._tol = float(goal_tolerance)
         self._band = float(pair_band)
+        self._floor = float(clearance_floor)
         self._zero3 = np.zeros(3)
         self._cols = [_columns(a.v_indices) for a in self._arms]
+        self._ee = [a.ee_frame for a in self._arms]
         self._q_all = np.concatenate([a.q_indices for a in self._arms])  # Q.ravel() order, one q per v
         self._inv_v_limits = 1.0 / np.array([a.v_limit for a in self._arms])
         self._q_identity = bool(np.array_equal(self._q_all, np.arange(self._nq)) and self._nq == self._nv)
@@ -112,12 +119,18 @@ class ApfLawBase(LeafSystem):
         self._q_upper = np.full(self._nq, np.inf)
         for a in self._arms:
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-        # Geometry id -> (arm index, body frame, R_BG, p_BG); built from the first query's inspector.
-        self._geometry = None
+        self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
+        # Geometry tables (bind_geometry): geometry id -> row; per row the joint mask of its body.
+        # Rows 0 and 1 are the two end-effectors.
+        self._row = None
+        self._mask = None
         self._backend = "scene_graph"
         self._capsules = None
-        self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
-        self._telemetry = np.zeros(len(TELEMETRY))
+        self._sum_rows = {}  # m -> (2, 2 + 2m) matrix that adds each arm's rows (Eq 23)
+        self._arm_rows = {}  # m -> arm of each row
+        # The previous update's closest distance: only a hint for the query's bound (any value gives
+        # the same pairs, see _pairs_scene_graph), so it is not part of the system's state.
+        self._hint = math.inf
         self.step_times_us: list[float] = []
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
@@ -131,17 +144,57 @@ class ApfLawBase(LeafSystem):
         self.DeclareStateOutputPort("desired_state", self._desired_index)
         self.DeclareStateOutputPort("telemetry", self._telemetry_index)
 
-    # -- geometry maps, built once -------------------------------------------------------------
-    def _build_geometry_map(self, inspector) -> dict:
-        out = {}
-        for gid in inspector.GetAllGeometryIds():
-            body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+    # -- geometry tables, built once ---------------------------------------------------------------
+    def bind_geometry(self, inspector) -> None:
+        """Map every proximity geometry of the arms to its arm and joint mask, once.
+
+        Raises ValueError if a collision body is not on its arm's chain to the end-effector (the
+        shifted end-effector Jacobian would not be that body's Jacobian)."""
+        plant, ctx, W = self._plant, self._ctx, self._world
+        rng = np.random.default_rng(0)
+        q = np.zeros(self._nq)
+        for a in self._arms:
+            lo, hi = np.maximum(a.q_lower, -math.pi), np.minimum(a.q_upper, math.pi)
+            q[a.q_indices] = rng.uniform(lo, hi)
+        plant.SetPositions(ctx, q)
+        J_E = [plant.CalcJacobianSpatialVelocity(ctx, _KV, f, self._zero3, W, W)[:, c]
+               for f, c in zip(self._ee, self._cols)]
+        p_E = [plant.CalcPointsPositions(ctx, f, self._zero3, W)[:, 0] for f in self._ee]
+        row, masks, per_body = {}, [np.ones(6), np.ones(6)], {}
+        for gid in inspector.GetAllGeometryIds(Role.kProximity):
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is None or body.index() not in self._body_to_arm:
                 continue
-            X_BG = inspector.GetPoseInFrame(gid)
-            out[gid] = (self._body_to_arm[body.index()], body.body_frame(),
-                        X_BG.rotation().matrix(), X_BG.translation())
-        return out
+            k = self._body_to_arm[body.index()]
+            if body.index() not in per_body:
+                frame, cols = body.body_frame(), self._cols[k]
+                J_B = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, self._zero3, W, W)[:, cols]
+                mask = (np.abs(J_B).max(axis=0) > 0.0).astype(float)  # joints that move the body
+                p_B = np.array([0.1, -0.2, 0.3])
+                J_p = plant.CalcJacobianTranslationalVelocity(ctx, _KV, frame, p_B, W, W)[:, cols]
+                r = plant.CalcPointsPositions(ctx, frame, p_B, W)[:, 0] - p_E[k]
+                shifted = (J_E[k][3:] - (r @ _SKEW).reshape(3, 3) @ J_E[k][:3]) * mask
+                if np.abs(shifted - J_p).max() > 1e-9 * (1.0 + np.abs(J_p).max()):
+                    raise ValueError(f"collision body {body.name()!r} of the {self._arms[k].name} arm is not on "
+                                     "the kinematic chain to the end-effector")
+                per_body[body.index()] = mask
+            row[gid] = len(masks)
+            masks.append(per_body[body.index()])
+        arm_of_row = [0, 1] + [self._body_to_arm[plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()]
+                               for g in row]
+        self._row = row
+        self._mask = np.array(masks)[:, None, :]  # (rows, 1, 6): broadcasts over a Jacobian's 3 rows
+        self._is_left = [k == 0 for k in arm_of_row]
+
+    def _rows_for(self, m: int):
+        """Arm of each row and the (2, M) matrix that sums each arm's rows, for m repelling pairs.
+        Rows: the two end-effectors, then the m left witnesses, then the m right witnesses."""
+        if m not in self._sum_rows:
+            arm = np.repeat(np.array([0, 1, 0, 1], dtype=np.intp), [1, 1, m, m])
+            S = np.zeros((2, 2 + 2 * m))
+            S[arm, np.arange(2 + 2 * m)] = 1.0
+            self._sum_rows[m], self._arm_rows[m] = S, arm
+        return self._arm_rows[m], self._sum_rows[m]
 
     # -- the update -------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
@@ -150,86 +203,67 @@ class ApfLawBase(LeafSystem):
             self._goals_connected = self._goal_port.HasValue(context)
         x = self._state_port.Eval(context)
         query = self._query_port.Eval(context)
+        if self._row is None:
+            self.bind_geometry(query.inspector())
         goals = self._goal_port.Eval(context).reshape(2, 3) if self._goals_connected else self._goals
-        plant, ctx, W, KV, z3 = self._plant, self._ctx, self._world, _KV, self._zero3
+        plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
+        (ee_l, ee_r), (c_l, c_r) = self._ee, self._cols
         plant.SetPositions(ctx, x[:self._nq])
-        tel = self._telemetry
-        tel.fill(0.0)
+        # Per arm: [J_ω; J_v] of the end-effector (6 × 6, this arm's joints) and its position.
+        J_E = np.array((plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_l, z3, W, W)[:, c_l],
+                        plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_r, z3, W, W)[:, c_r]))
+        p_E = np.concatenate((plant.CalcPointsPositions(ctx, ee_l, z3, W),
+                              plant.CalcPointsPositions(ctx, ee_r, z3, W)), axis=1).T
+        e = goals - p_E
+        (a0, a1, a2), (b0, b1, b2) = e.tolist()
+        en0, en1 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2), math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        V_att = e * [[self._attraction_gain(en0)], [self._attraction_gain(en1)]]
 
-        # Left-vs-right pairs within d + p1 (SceneGraph: station filters + max_distance); of those, the
-        # ones within the band of the closest repel (weights: see pair_band).
+        # Repelling pairs: distances, band weights, the witness rows, n̂ pointing from the right
+        # arm to the left one, and both witness points in the world frame.
         if self._backend == "numpy":
-            dist, items, witness = self._pairs_numpy()
+            d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_numpy()
         else:
-            dist, items, witness = self._pairs_scene_graph(query)
-        weights = None
-        if dist:
-            d_min = min(dist)
-            if self._band == 0.0:
-                i = dist.index(d_min)
-                items, dist = [items[i]], [d_min]
-            elif self._band < np.inf:
-                keep = [i for i, d_i in enumerate(dist) if d_i < d_min + self._band]
-                items, dist = [items[i] for i in keep], [dist[i] for i in keep]
-                weights = 1.0 - (np.array(dist) - d_min) / self._band
-            i_min = dist.index(d_min)
-        else:
-            d_min, i_min = np.inf, -1
-        m = len(items)
-        tel[0], tel[1], tel[24] = d_min, d_min - self._d, m
-
-        # One row per end-effector (attraction), then two per repelling pair (one per arm).
-        M = 2 + 2 * m
-        J = np.empty((M, 3, 6))
-        V = np.empty((M, 3))
-        arm_of = np.empty(M, dtype=np.intp)
-        en = np.empty(2)
-        for k, arm in enumerate(self._arms):
-            e = goals[k] - plant.CalcPointsPositions(ctx, arm.ee_frame, z3, W)[:, 0]
-            en[k] = math.sqrt(e @ e)
-            J[k] = plant.CalcJacobianTranslationalVelocity(ctx, KV, arm.ee_frame, z3, W, W)[:, self._cols[k]]
-            V[k] = self._attraction_speed(e, en[k])
-        arm_of[0], arm_of[1] = 0, 1
-        for i, item in enumerate(items):
-            ka, frame_a, p_BCa, kb, frame_b, p_BCb, n = witness(item)
-            ra, rb = 2 + 2 * i, 3 + 2 * i
-            J[ra] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_a, p_BCa, W, W)[:, self._cols[ka]]
-            J[rb] = plant.CalcJacobianTranslationalVelocity(ctx, KV, frame_b, p_BCb, W, W)[:, self._cols[kb]]
-            V[ra], V[rb] = n, -n
-            arm_of[ra], arm_of[rb] = ka, kb
-            if i == i_min:
-                tel[2 + 3 * ka:5 + 3 * ka] = plant.CalcPointsPositions(ctx, frame_a, p_BCa, W)[:, 0]
-                tel[2 + 3 * kb:5 + 3 * kb] = plant.CalcPointsPositions(ctx, frame_b, p_BCb, W)[:, 0]
+            d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_scene_graph(query)
+        m = len(dist)
+        arm, S = self._rows_for(m)
         if m:
-            rho = np.repeat(np.array(dist) - self._d, 2)
-            speed = self._repulsion_speeds(en[arm_of[2:]], rho)
-            if weights is not None:
-                speed *= np.repeat(weights, 2)
-            V[2:] *= speed[:, None]
-            c = 2 + 2 * i_min
-            for row in (c, c + 1):
-                k = arm_of[row]
-                tel[14 + 3 * k:17 + 3 * k] = V[row]
-        tel[8:14] = V[:2].ravel()
-        tel[22:24] = en
+            P = np.concatenate((p_E, p_l, p_r))
+            J_arm = J_E[arm]
+            r = P - p_E[arm]
+            J = J_arm[:, 3:] - (r @ _SKEW).reshape(-1, 3, 3) @ J_arm[:, :3]
+            J *= self._mask[rows]
+            # Eq 19–20 (Eq 12 for T-APF): speed = w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor,
+            # with each arm's (c1, c2); Python floats (a handful per step).
+            (c1l, c2l), (c1r, c2r) = self._repulsion_coefficients(en0), self._repulsion_coefficients(en1)
+            d, floor, inv_p1 = self._d, self._floor, 1.0 / self._p1
+            s_l, s_r = [], []
+            for d_i, w in zip(dist, weights):
+                rho = d_i - d
+                if rho < floor:
+                    rho = floor
+                a = 1.0 / rho - inv_p1
+                if a < 0.0:
+                    a = 0.0
+                b1, b2 = w * a / (rho * rho), w * a * a
+                s_l.append(c1l * b1 + c2l * b2)
+                s_r.append(-(c1r * b1 + c2r * b2))  # the right witness moves along −n̂
+            V = np.concatenate((V_att, (np.array((s_l, s_r))[:, :, None] * n_l).reshape(-1, 3)))
+        else:
+            J, V = J_E[:, 3:], V_att
 
         # Eq 21–22 (Jᵀ for T-APF) for every row at once, then the sum of each arm's rows (Eq 23).
-        R = self._map(J, V)
-        if m:
-            S = np.zeros((2, M))
-            S[arm_of, np.arange(M)] = 1.0
-            Q = S @ R
-        else:
-            Q = R
-        for k in range(2):
-            Q[k], tel[20 + k] = self._finish(k, Q[k], en[k], m > 0, context)
+        Q = S @ self._map(J, V)
+        Q[0], mode_l = self._finish(0, Q[0], en0, m > 0, context)
+        Q[1], mode_r = self._finish(1, Q[1], en1, m > 0, context)
         # Joint velocity limits, per arm, direction kept.
         scale = (np.abs(Q) * self._inv_v_limits).max(axis=1)
-        if scale[0] > 1.0 or scale[1] > 1.0:
+        s0, s1 = scale.tolist()
+        if s0 > 1.0 or s1 > 1.0:
             Q /= np.maximum(scale, 1.0)[:, None]
 
         # Integrate into the desired state, within the position limits.
-        desired = discrete_state.get_mutable_vector(self._desired_index).get_mutable_value()
+        desired = discrete_state.get_mutable_value(self._desired_index)
         q_des = desired[:self._nq]
         if self._q_identity:
             q_new = q_des + Q.ravel() * self._dt
@@ -239,90 +273,148 @@ class ApfLawBase(LeafSystem):
         q_new = np.minimum(np.maximum(q_new, self._q_lower), self._q_upper)
         desired[self._nq:] = (q_new - q_des) * self._inv_dt
         desired[:self._nq] = q_new
-        discrete_state.set_value(self._telemetry_index, tel)
+
+        tel = [d_min, d_min - self._d]
+        if m:
+            i = dist.index(d_min)
+            tel += (p_l[i].tolist() + p_r[i].tolist() + V_att.ravel().tolist() + V[2 + i].tolist()
+                    + V[2 + m + i].tolist())
+        else:
+            tel += [0.0] * 6 + V_att.ravel().tolist() + [0.0] * 6
+        tel += [mode_l, mode_r, en0, en1, m]
+        discrete_state.get_mutable_value(self._telemetry_index)[:] = tel
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
-    # -- distance backends: (distances, items, witness(item) -> (ka, frame_a, p_BCa, kb, frame_b, p_BCb, n))
-    def _pairs_scene_graph(self, query):
-        """SceneGraph's signed distances (the default)."""
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._d + self._p1)
-        if pairs and self._geometry is None:
-            self._geometry = self._build_geometry_map(query.inspector())
-        geometry = self._geometry
+    # -- which pairs repel ------------------------------------------------------------------------
+    def _select(self, dist: list):
+        """(d_min, indices of the repelling pairs, their band weights) for distances `dist`."""
+        d_min = min(dist)
+        if self._band == 0.0:
+            return d_min, [dist.index(d_min)], [1.0]
+        if self._band == math.inf:
+            return d_min, range(len(dist)), [1.0] * len(dist)
+        edge, inv = d_min + self._band, 1.0 / self._band
+        keep = [i for i, d_i in enumerate(dist) if d_i < edge]
+        return d_min, keep, [1.0 - (dist[i] - d_min) * inv for i in keep]
 
-        def witness(pair):
-            n = pair.nhat_BA_W
-            if not (n[0] == n[0] and n[1] == n[1] and n[2] == n[2]):
-                n = self._touching_normal(query, pair)
-            ka, frame_a, R_a, p_a = geometry[pair.id_A]
-            kb, frame_b, R_b, p_b = geometry[pair.id_B]
-            return ka, frame_a, R_a @ pair.p_ACa + p_a, kb, frame_b, R_b @ pair.p_BCb + p_b, n
-        return [p.distance for p in pairs], pairs, witness
+    # -- distance backends: (d_min, distances, weights, rows [2, left witnesses, right witnesses]
+    #    (an index array into the geometry tables), n̂ (m, 3) from the right witness to the left one,
+    #    left witnesses (m, 3), right witnesses (m, 3)), in the world frame
+    def _pairs_scene_graph(self, query):
+        """SceneGraph's signed distances (the default).
+
+        The bound: with h the previous closest distance, a query at B = h + margin + band (below
+        d + p1) whose closest pair lies within h + margin has reported every pair within band of
+        it (all of them lie below B), so it equals the d + p1 query's answer for this law; otherwise
+        the d + p1 query is made."""
+        bound, hint = self._bound, self._hint + HINT_MARGIN
+        pairs = None
+        if hint + self._band < bound:
+            pairs = query.ComputeSignedDistancePairwiseClosestPoints(hint + self._band)
+            dist = [p.distance for p in pairs]
+            if not dist or min(dist) > hint:
+                pairs = None
+        if pairs is None:
+            pairs = query.ComputeSignedDistancePairwiseClosestPoints(bound)
+            dist = [p.distance for p in pairs]
+        if not dist:
+            self._hint = math.inf
+            return math.inf, [], [], None, None, None, None
+        d_min, keep, weights = self._select(dist)
+        self._hint = d_min
+        row, is_left = self._row, self._is_left
+        rows_l, rows_r, normals, points, poses, kept = [0, 1], [], [], [], [], []
+        for i in keep:
+            pair = pairs[i]
+            id_a, id_b = pair.id_A, pair.id_B
+            ra, rb = row[id_a], row[id_b]
+            kept.append(dist[i])
+            if is_left[ra]:  # A on the left arm: n̂ (from B to A) already points to the left
+                rows_l.append(ra)
+                rows_r.append(rb)
+                normals.append(pair.nhat_BA_W)
+                points.append(pair.p_ACa)
+                poses.append(query.GetPoseInWorld(id_a).GetAsMatrix34())
+            else:
+                rows_l.append(rb)
+                rows_r.append(ra)
+                normals.append(-pair.nhat_BA_W)
+                points.append(pair.p_BCb)
+                poses.append(query.GetPoseInWorld(id_b).GetAsMatrix34())
+        n_l = np.array(normals)
+        if math.isnan(n_l.sum()):  # touching shapes: SceneGraph's normal is NaN
+            for j, i in enumerate(keep):
+                if math.isnan(n_l[j].sum()):
+                    n_l[j] = (1.0 if is_left[row[pairs[i].id_A]] else -1.0) * self._touching_normal(query, pairs[i])
+        X = np.array(poses)
+        p_l = (X[:, :, :3] @ np.array(points)[:, :, None])[:, :, 0] + X[:, :, 3]
+        p_r = p_l - np.array(kept)[:, None] * n_l  # p_left = p_right + distance · n̂
+        return d_min, kept, weights, np.array(rows_l + rows_r), n_l, p_l, p_r
 
     def _pairs_numpy(self):
         """The paper's segment distance (Section 3.1) over every left-right capsule pair in one
-        vectorised call (`systems.capsule_distance`); the capsules are read from SceneGraph once."""
+        vectorised call (`systems.capsule_distance`); the capsules are read from SceneGraph once.
+        The witnesses are the closest points on the capsules' axes (along n̂ their velocities equal
+        the surface points', (ω × r n̂)·n̂ = 0)."""
         caps = self._capsules
         plant, ctx, W = self._plant, self._ctx, self._world
-        ends = [plant.CalcPointsPositions(ctx, frame, P_B, W) for frame, P_B in caps["ends"]]
+        ends = np.array([plant.CalcPointsPositions(ctx, frame, P_B, W).T for frame, P_B in caps["ends"]])
         nl = caps["n_left"]
-        A = np.array([e[:, 0] for e in ends[:nl]])[:, None]
-        B = np.array([e[:, 1] for e in ends[:nl]])[:, None]
-        C = np.array([e[:, 0] for e in ends[nl:]])[None]
-        D = np.array([e[:, 1] for e in ends[nl:]])[None]
-        seg, Mw, Nw, k1, k2 = segment_distance(A, B, C, D)
+        seg, Mw, Nw, _, _ = segment_distance(ends[:nl, None, 0], ends[:nl, None, 1], ends[None, nl:, 0],
+                                             ends[None, nl:, 1])
         signed = seg - caps["r_pair"]
-        flat = np.flatnonzero(signed.ravel() <= self._d + self._p1)
-        nr = signed.shape[1]
-
-        def witness(idx):
-            i, j = divmod(int(idx), nr)
-            n = Mw[i, j] - Nw[i, j]
-            nn = math.sqrt(n @ n)
-            n = n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])  # coincident axes: any direction
-            (fa, Pa), (fb, Pb) = caps["ends"][i], caps["ends"][nl + j]
-            # Witnesses on the axes (M, N) in the body frames: along n their velocities equal the
-            # surface points' ((ω × r n)·n = 0).
-            pa = Pa[:, 0] + k1[i, j] * (Pa[:, 1] - Pa[:, 0])
-            pb = Pb[:, 0] + k2[i, j] * (Pb[:, 1] - Pb[:, 0])
-            return caps["arm"][i], fa, pa, caps["arm"][nl + j], fb, pb, n
-        return signed.ravel()[flat].tolist(), flat, witness
+        flat = np.flatnonzero(signed.ravel() <= self._bound)
+        if not flat.size:
+            return math.inf, [], [], None, None, None, None
+        dist = signed.ravel()[flat].tolist()
+        d_min, keep, weights = self._select(dist)
+        idx = flat[np.asarray(keep, dtype=np.intp)]
+        i, j = np.divmod(idx, signed.shape[1])
+        p_l, p_r = Mw[i, j], Nw[i, j]
+        n = p_l - p_r
+        nn = np.sqrt((n * n).sum(axis=1))
+        ok = nn > 1e-12
+        n_l = np.where(ok[:, None], n / np.where(ok, nn, 1.0)[:, None], [0.0, 0.0, 1.0])  # coincident axes: any
+        rows = caps["rows"]
+        return (d_min, [dist[k] for k in keep], weights, np.concatenate(([0, 1], rows[i], rows[nl + j])),
+                n_l, p_l, p_r)
 
     def use_numpy_distance(self, inspector) -> None:
         """Switch to the numpy backend; every collision geometry of the arms must be a Capsule."""
-        from pydrake.geometry import Capsule, Role
+        from pydrake.geometry import Capsule
+        if self._row is None:
+            self.bind_geometry(inspector)
         per_arm = ([], [])
-        for gid in inspector.GetAllGeometryIds(Role.kProximity):
+        for gid, row in self._row.items():
             body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-            if body is None or body.index() not in self._body_to_arm:
-                continue
             shape = inspector.GetShape(gid)
             if not isinstance(shape, Capsule):
                 raise ValueError(f"numpy distance backend needs capsules, {inspector.GetName(gid)} is not one")
             X_BG = inspector.GetPoseInFrame(gid)
             half = 0.5 * shape.length()
             P_B = np.column_stack([X_BG.multiply([0.0, 0.0, -half]), X_BG.multiply([0.0, 0.0, half])])
-            per_arm[self._body_to_arm[body.index()]].append((body.body_frame(), P_B, shape.radius()))
+            per_arm[self._body_to_arm[body.index()]].append((body.body_frame(), P_B, shape.radius(), row))
         left, right = per_arm
         r_l = np.array([c[2] for c in left])
         r_r = np.array([c[2] for c in right])
-        self._capsules = {"ends": [(f, P) for f, P, _ in left + right], "n_left": len(left),
-                          "arm": [0] * len(left) + [1] * len(right), "r_pair": r_l[:, None] + r_r[None, :]}
+        self._capsules = {"ends": [(f, P) for f, P, _, _ in left + right], "n_left": len(left),
+                          "rows": np.array([c[3] for c in left + right], dtype=np.intp),
+                          "r_pair": r_l[:, None] + r_r[None, :]}
         self._backend = "numpy"
 
     def _touching_normal(self, query, pair) -> np.ndarray:
-        """Touching shapes give a NaN normal: use the line between the geometries' origins."""
+        """Touching shapes give a NaN normal: use the line between the geometries' origins (B to A)."""
         n = query.GetPoseInWorld(pair.id_A).translation() - query.GetPoseInWorld(pair.id_B).translation()
         nn = np.linalg.norm(n)
         return n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])
 
     # -- the law (subclasses) ---------------------------------------------------------------------
-    def _attraction_speed(self, e, en) -> np.ndarray:
-        """Cartesian attraction (3) of an end-effector with goal error e (‖e‖ = en)."""
+    def _attraction_gain(self, en: float) -> float:
+        """g with v_att = g·e for an end-effector ‖e‖ = en from its goal."""
         raise NotImplementedError
 
-    def _repulsion_speeds(self, en, rho) -> np.ndarray:
-        """Repulsion magnitudes (m,) for rows whose arm is en (m,) from its goal, at clearances rho (m,)."""
+    def _repulsion_coefficients(self, en: float) -> tuple[float, float]:
+        """(c1, c2) of the repulsion speed a (c1/ρ² + c2 a), a = 1/ρ − 1/p1, of an arm en from its goal."""
         raise NotImplementedError
 
     def _map(self, J, V) -> np.ndarray:

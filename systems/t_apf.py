@@ -22,16 +22,14 @@ class TApfController(ApfLawBase):
                  params: TApfParams):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         pair_band=params.pair_band)
+                         pair_band=params.pair_band, clearance_floor=params.clearance_floor)
         self._params = params
 
-    def _attraction_speed(self, e, en):
-        return self._params.zeta * e                                       # Eq 10
+    def _attraction_gain(self, en):
+        return self._params.zeta                                           # Eq 10: F_a = ζ e
 
-    def _repulsion_speeds(self, en, rho):
-        P = self._params
-        r = np.maximum(rho, P.clearance_floor)
-        return P.eta * (1.0 / r - 1.0 / P.p1) / (r * r)                    # Eq 12, times n̂
+    def _repulsion_coefficients(self, en):
+        return self._params.eta, 0.0                                       # Eq 12: η (1/ρ − 1/p1)/ρ²
 
     def _map(self, J, F):
-        return self._params.transpose_gain * np.einsum("mij,mi->mj", J, F)  # J_Eᵀ F_a, J_mᵀ F_r (Eq 14)
+        return self._params.transpose_gain * (J.transpose(0, 2, 1) @ F[:, :, None])[:, :, 0]  # J_Eᵀ F_a, J_mᵀ F_r (Eq 14)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from systems.apf_common import MODE_DISTURBED, ApfLawBase, damped_pinv_apply
+from systems.apf_common import MODE_DISTURBED, ApfLawBase
 from systems.apf_params import VpApfParams
 
 
@@ -39,25 +39,28 @@ class VpApfController(ApfLawBase):
                  params: VpApfParams, seed: int = 0):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         pair_band=params.pair_band)
+                         pair_band=params.pair_band, clearance_floor=params.clearance_floor)
         self._params = params
         self._seed = int(seed)
+        self._l2I = params.damping ** 2 * np.eye(3)
 
-    def _attraction_speed(self, e, en):
+    def _attraction_gain(self, en):
         P = self._params
-        return P.zeta * (e if en < P.p0 else (P.p0 / en) * e)            # Eq 18, saturated
+        return P.zeta if en < P.p0 else P.zeta * P.p0 / en                # Eq 18, saturated: v_att = gain·e
 
-    def _repulsion_speeds(self, en, rho):
+    def _repulsion_coefficients(self, en):
+        # Eq 20 as v_rep1 + v_rep2 = a (c1/ρ² + c2 a), a = 1/ρ − 1/p1, with the goal distance
+        # g = min(‖e‖, cap) (Algorithm 2: lf0 = min(‖e‖, p0)): c1 = η gⁿ, c2 = (n/2) η gⁿ⁻¹.
         P = self._params
-        r = np.maximum(rho, P.clearance_floor)
-        a = 1.0 / r - 1.0 / P.p1
-        g = np.minimum(en, P.goal_factor_cap)  # Algorithm 2: lf0 = min(‖e‖, p0) is the goal distance
-        v1 = P.eta * a * g ** P.n / (r * r)                               # Eq 20, v_rep1
-        v2 = 0.5 * P.n * P.eta * a * a * np.where(g > 0, g, 1.0) ** (P.n - 1.0) * (g > 0)  # Eq 20, v_rep2
-        return v1 + v2                                                    # Eq 19: times n̂
+        g = min(en, P.goal_factor_cap)
+        return P.eta * g ** P.n, (0.5 * P.n * P.eta * g ** (P.n - 1.0) if g > 0.0 else 0.0)
 
     def _map(self, J, V):
-        return damped_pinv_apply(J, V, self._params.damping)             # Eq 21–23, all rows at once
+        # Eq 21–22 for all rows at once: J⁺v = Jᵀ (J Jᵀ + λ² I)⁻¹ v (as `damped_pinv_apply`), one solve.
+        Jt = J.transpose(0, 2, 1)
+        A = J @ Jt
+        A += self._l2I
+        return (Jt @ np.linalg.solve(A, V[:, :, None]))[:, :, 0]
 
     def _finish(self, k, qd, en, repulsing, context):
         P = self._params

@@ -117,7 +117,6 @@ class TestVpApfSystem(unittest.TestCase):
         sg = self.sim.station.scene_graph
         query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(root))
         pair = query.ComputeSignedDistancePairwiseClosestPoints(np.inf)[0]
-        law._geometry = law._build_geometry_map(query.inspector())
         touching = SignedDistancePair(id_A=pair.id_A, id_B=pair.id_B, p_ACa=pair.p_ACa, p_BCb=pair.p_BCb,
                                       distance=0.0, nhat_BA_W=np.full(3, np.nan))
         self.assertTrue(np.all(np.isnan(touching.nhat_BA_W)))
