@@ -35,7 +35,7 @@ from pydrake.geometry import QueryObject, Role
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.capsule_distance import segment_distance
+from systems.capsule_distance import all_pairs_closest
 
 # Telemetry layout (one row of the logged `telemetry` port).
 TELEMETRY = (["distance", "clearance"]
@@ -352,32 +352,36 @@ class ApfLawBase(LeafSystem):
         return d_min, kept, weights, np.array(rows_l + rows_r), n_l, p_l, p_r
 
     def _pairs_numpy(self):
-        """The paper's segment distance (Section 3.1) over every left-right capsule pair in one
-        vectorised call (`systems.capsule_distance`); the capsules are read from SceneGraph once.
-        The witnesses are the closest points on the capsules' axes (along n̂ their velocities equal
-        the surface points', (ω × r n̂)·n̂ = 0)."""
+        """The paper's segment distance (Section 3.1) over every left-right capsule pair at once
+        (`systems.capsule_distance.all_pairs_closest`, no Python per pair); the capsules (end points
+        in their body frames, radii) are read from SceneGraph once. The witnesses are put on the
+        capsules' surfaces, r along n̂ from the axes' closest points, as SceneGraph reports them."""
         caps = self._capsules
         plant, ctx, W = self._plant, self._ctx, self._world
         ends = np.array([plant.CalcPointsPositions(ctx, frame, P_B, W).T for frame, P_B in caps["ends"]])
         nl = caps["n_left"]
-        seg, Mw, Nw, _, _ = segment_distance(ends[:nl, None, 0], ends[:nl, None, 1], ends[None, nl:, 0],
-                                             ends[None, nl:, 1])
-        signed = seg - caps["r_pair"]
-        flat = np.flatnonzero(signed.ravel() <= self._bound)
-        if not flat.size:
+        axis, k1, k2, u, v = all_pairs_closest(ends[:nl], ends[nl:])
+        signed = (axis - caps["r_pair"]).ravel().tolist()
+        bound = self._bound
+        inside = [i for i, d_i in enumerate(signed) if d_i <= bound]
+        if not inside:
             return math.inf, [], [], None, None, None, None
-        dist = signed.ravel()[flat].tolist()
+        dist = [signed[i] for i in inside]
         d_min, keep, weights = self._select(dist)
-        idx = flat[np.asarray(keep, dtype=np.intp)]
-        i, j = np.divmod(idx, signed.shape[1])
-        p_l, p_r = Mw[i, j], Nw[i, j]
-        n = p_l - p_r
-        nn = np.sqrt((n * n).sum(axis=1))
-        ok = nn > 1e-12
-        n_l = np.where(ok[:, None], n / np.where(ok, nn, 1.0)[:, None], [0.0, 0.0, 1.0])  # coincident axes: any
+        flat = [inside[i] for i in keep]
+        nr = len(caps["ends"]) - nl
+        i, j = np.divmod(np.array(flat), nr)
+        M = ends[i, 0] + k1.ravel()[flat][:, None] * u[i]
+        N = ends[nl + j, 0] + k2.ravel()[flat][:, None] * v[j]
+        MN = M - N
+        nn = axis.ravel()[flat]
+        if nn.min() > 1e-12:
+            n_l = MN / nn[:, None]
+        else:  # coincident axes: any direction
+            n_l = np.where((nn > 1e-12)[:, None], MN / np.maximum(nn, 1e-12)[:, None], [0.0, 0.0, 1.0])
         rows = caps["rows"]
         return (d_min, [dist[k] for k in keep], weights, np.concatenate(([0, 1], rows[i], rows[nl + j])),
-                n_l, p_l, p_r)
+                n_l, M - caps["r"][i][:, None] * n_l, N + caps["r"][nl + j][:, None] * n_l)
 
     def use_numpy_distance(self, inspector) -> None:
         """Switch to the numpy backend; every collision geometry of the arms must be a Capsule."""
@@ -399,7 +403,7 @@ class ApfLawBase(LeafSystem):
         r_r = np.array([c[2] for c in right])
         self._capsules = {"ends": [(f, P) for f, P, _, _ in left + right], "n_left": len(left),
                           "rows": np.array([c[3] for c in left + right], dtype=np.intp),
-                          "r_pair": r_l[:, None] + r_r[None, :]}
+                          "r": np.r_[r_l, r_r], "r_pair": r_l[:, None] + r_r[None, :]}
         self._backend = "numpy"
 
     def _touching_normal(self, query, pair) -> np.ndarray:

@@ -96,3 +96,38 @@ def capsule_distance(A, B, ra, C, D, rc):
     nn = np.linalg.norm(n, axis=-1, keepdims=True)
     nhat = np.where(nn > _EPS, n / np.where(nn > _EPS, nn, 1.0), 0.0)
     return dist - ra - rc, M + np.expand_dims(ra, -1) * nhat, N - np.expand_dims(rc, -1) * nhat
+
+
+def all_pairs_closest(ends_a, ends_b):
+    """Section 3.1 for every segment of one set against every segment of another, at once.
+
+    The same minimum as `segment_distance`, reached without branches (the form of Ericson,
+    Real-Time Collision Detection, 5.1.9), so that the whole grid of pairs costs about 25 array
+    operations whatever its size:
+      k1 = clamp(k1*)                  k1* the stationary point of Eq 8 (0 for parallel segments);
+      k2 = clamp((b k1 + f) / e)       the best k2 for that k1 (case 1 if nothing clamps);
+      k1 = clamp((b k2 − c) / a)       the best k1 for that k2: when k2 clamped, the foot of an end
+                                       point of CD on AB (cases 2–3); otherwise k1 itself again.
+    with u = B − A, v = D − C, w = A − C, a = u·u, b = u·v, c = u·w, e = v·v, f = v·w (Eq 5–8).
+
+    Args:
+        ends_a: (n, 2, 3) end points A, B of n segments; ends_b: (k, 2, 3) end points C, D.
+    Returns:
+        (distance (n, k), k1 (n, k), k2 (n, k), u (n, 3), v (k, 3)): the closest points are
+        M = A + k1 u and N = C + k2 v (Eq 3–4).
+    """
+    A, C = ends_a[:, 0], ends_b[:, 0]
+    u, v = ends_a[:, 1] - A, ends_b[:, 1] - C
+    a = np.maximum((u * u).sum(1), _EPS)[:, None]  # zero-length segments: a point, k = 0
+    e = np.maximum((v * v).sum(1), _EPS)[None, :]
+    b = u @ v.T
+    w = A[:, None] - C[None, :]
+    c = (w * u[:, None]).sum(-1)
+    f = (w * v[None, :]).sum(-1)
+    den = a * e - b * b
+    k1 = (b * f - c * e) / np.where(den > 1e-12 * a * e, den, np.inf)  # parallel: 0
+    k1 = np.minimum(np.maximum(k1, 0.0), 1.0)
+    k2 = np.minimum(np.maximum((b * k1 + f) / e, 0.0), 1.0)
+    k1 = np.minimum(np.maximum((b * k2 - c) / a, 0.0), 1.0)
+    MN = w + k1[..., None] * u[:, None] - k2[..., None] * v[None, :]
+    return np.sqrt((MN * MN).sum(-1)), k1, k2, u, v

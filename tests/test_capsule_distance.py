@@ -124,3 +124,38 @@ class TestAgainstSceneGraph(unittest.TestCase):
         # So: ours is never above Drake's, and at most 1e-3 m below it.
         self.assertLessEqual(ours, pair.distance + 1e-9)
         self.assertAlmostEqual(ours, pair.distance, delta=1e-3)
+
+
+class TestAllPairsClosest(unittest.TestCase):
+    """The branch-free grid form (used by the numpy distance backend) equals the three cases."""
+
+    def check(self, ends_a, ends_b):
+        from systems.capsule_distance import all_pairs_closest
+        dist, k1, k2, u, v = all_pairs_closest(ends_a, ends_b)
+        ref, _, _, _, _ = segment_distance(ends_a[:, None, 0], ends_a[:, None, 1], ends_b[None, :, 0], ends_b[None, :, 1])
+        np.testing.assert_allclose(dist, ref, atol=1e-12)
+        M = ends_a[:, None, 0] + k1[..., None] * u[:, None]
+        N = ends_b[None, :, 0] + k2[..., None] * v[None, :]
+        np.testing.assert_allclose(np.linalg.norm(M - N, axis=-1), dist, atol=1e-12)
+        self.assertTrue(np.all((k1 >= 0) & (k1 <= 1) & (k2 >= 0) & (k2 <= 1)))
+
+    def test_random_grids(self):
+        rng = np.random.default_rng(4)
+        for _ in range(200):
+            self.check(rng.uniform(-1, 1, (4, 2, 3)), rng.uniform(-1, 1, (5, 2, 3)))
+
+    @settings(max_examples=500, deadline=None, derandomize=True)
+    @given(point, point, point, point)
+    def test_against_the_three_cases(self, A, B, C, D):
+        self.check(np.array([[A, B]]), np.array([[C, D]]))
+
+    def test_degenerate_segments(self):
+        cases = [([0, 0, 0], [1, 0, 0], [0.5, 0.3, 0], [2, 0.3, 0]),   # parallel, overlapping
+                 ([0, 0, 0], [1, 0, 0], [3, 0, 0], [2, 0, 0]),         # parallel, disjoint
+                 ([0, 0, 0], [1, 0, 0], [0, 0, 0], [1, 0, 0]),         # coincident
+                 ([0.5, 1, 0], [0.5, 1, 0], [0, 0, 0], [1, 0, 0]),     # a point against a segment
+                 ([0, 0, 0], [0, 0, 0], [0, 3, 4], [0, 3, 4]),         # two points
+                 ([-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0])]       # intersecting
+        for A, B, C, D in cases:
+            with self.subTest(A=A, B=B, C=C, D=D):
+                self.check(np.array([[A, B]], dtype=float), np.array([[C, D]], dtype=float))

@@ -197,19 +197,20 @@ class TestClosedLoop(unittest.TestCase):
 class TestDistanceBackends(unittest.TestCase):
     """The numpy backend (Section 3.1's segment distance over all capsule pairs) against SceneGraph's."""
 
-    def test_same_closest_points(self):
+    def test_same_closest_points_and_same_command(self):
         sims = {}
         for backend in ("scene_graph", "numpy"):
             sc = load_scenario("paper")
             sc.vp_apf.distance_backend = backend
             sc.vp_apf.pair_band = 0.0  # the single closest pair, so the telemetry shows its witnesses
+            sc.vp_apf.disturbance_speed = 0.0
             sims[backend] = build_simulation(sc)
         rng = np.random.default_rng(9)
-        compared = 0
+        compared = commands = 0
         for _ in range(80):
             q = rng.uniform(-2.0, 2.0, 12)
-            tels = {b: step_at(s, q)[1] for b, s in sims.items()}
-            d_sg, d_np = tels["scene_graph"][T["distance"]], tels["numpy"][T["distance"]]
+            out = {b: step_at(s, q) for b, s in sims.items()}
+            d_sg, d_np = out["scene_graph"][1][T["distance"]], out["numpy"][1][T["distance"]]
             if not np.isfinite(d_sg):
                 self.assertFalse(np.isfinite(d_np) and d_np < 0.5 - 1e-3)  # both report nothing within d + p1
                 continue
@@ -217,14 +218,21 @@ class TestDistanceBackends(unittest.TestCase):
             self.assertLessEqual(d_np, d_sg + 1e-9)
             self.assertAlmostEqual(d_np, d_sg, delta=1e-3)
             if d_sg > 0.0:
-                # Witness points: numpy reports them on the capsule axes, SceneGraph on the surfaces;
-                # the axis points are the surface points moved by one radius (0.05 m) along the normal.
+                # Witness points: both on the capsules' surfaces (measured: within 3.5e-4 m).
                 for side in ("left", "right"):
-                    p_sg = tels["scene_graph"][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
-                    p_np = tels["numpy"][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
-                    self.assertLess(np.linalg.norm(p_sg - p_np), 0.05 + 2e-3)
+                    p_sg = out["scene_graph"][1][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
+                    p_np = out["numpy"][1][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
+                    self.assertLess(np.linalg.norm(p_sg - p_np), 2e-3)
+            if d_sg - 0.4 >= 0.02:
+                # The same joint velocities where the repulsion is not steep enough to amplify FCL's
+                # distance error (measured: within 4 % of the largest joint speed); a wrong sign,
+                # mask or row would differ by 100 %.
+                v_sg, v_np = out["scene_graph"][0][12:], out["numpy"][0][12:]
+                self.assertLess(np.abs(v_sg - v_np).max(), 0.1 * np.abs(v_sg).max() + 1e-9)
+                commands += 1
             compared += 1
         self.assertGreater(compared, 10)
+        self.assertGreater(commands, 5)
 
     def test_unknown_backend_is_rejected(self):
         sc = load_scenario("paper")
