@@ -111,9 +111,12 @@ class ApfLawBase(LeafSystem):
         self._zero3 = np.zeros(3)
         self._cols = [_columns(a.v_indices) for a in self._arms]
         self._ee = [a.ee_frame for a in self._arms]
-        self._q_all = np.concatenate([a.q_indices for a in self._arms])  # Q.ravel() order, one q per v
-        self._inv_v_limits = 1.0 / np.array([a.v_limit for a in self._arms])
-        self._q_identity = bool(np.array_equal(self._q_all, np.arange(self._nq)) and self._nq == self._nv)
+        self._inv_v_limit = np.zeros(self._nv)  # 1 / joint velocity limit, in v order (0: not an arm joint)
+        for a in self._arms:
+            self._inv_v_limit[a.v_indices] = 1.0 / a.v_limit
+        # The desired state integrates q̇ = v: every joint of the plant must be revolute or prismatic.
+        if not (self._nq == self._nv and all(np.array_equal(a.q_indices, a.v_indices) for a in self._arms)):
+            raise ValueError("the potential-field laws need a plant whose q̇ is v (revolute and prismatic joints only)")
         self._inv_dt = 1.0 / self._dt
         self._q_lower = np.full(self._nq, -np.inf)
         self._q_upper = np.full(self._nq, np.inf)
@@ -126,7 +129,6 @@ class ApfLawBase(LeafSystem):
         self._mask = None
         self._backend = "scene_graph"
         self._capsules = None
-        self._sum_rows = {}  # m -> (2, 2 + 2m) matrix that adds each arm's rows (Eq 23)
         self._arm_rows = {}  # m -> arm of each row
         # The previous update's closest distance: only a hint for the query's bound (any value gives
         # the same pairs, see _pairs_scene_graph), so it is not part of the system's state.
@@ -157,21 +159,20 @@ class ApfLawBase(LeafSystem):
             lo, hi = np.maximum(a.q_lower, -math.pi), np.minimum(a.q_upper, math.pi)
             q[a.q_indices] = rng.uniform(lo, hi)
         plant.SetPositions(ctx, q)
-        J_E = [plant.CalcJacobianSpatialVelocity(ctx, _KV, f, self._zero3, W, W)[:, c]
-               for f, c in zip(self._ee, self._cols)]
+        J_E = [plant.CalcJacobianSpatialVelocity(ctx, _KV, f, self._zero3, W, W) for f in self._ee]
         p_E = [plant.CalcPointsPositions(ctx, f, self._zero3, W)[:, 0] for f in self._ee]
-        row, masks, per_body = {}, [np.ones(6), np.ones(6)], {}
+        row, masks, per_body = {}, [np.ones(self._nv), np.ones(self._nv)], {}
         for gid in inspector.GetAllGeometryIds(Role.kProximity):
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is None or body.index() not in self._body_to_arm:
                 continue
             k = self._body_to_arm[body.index()]
             if body.index() not in per_body:
-                frame, cols = body.body_frame(), self._cols[k]
-                J_B = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, self._zero3, W, W)[:, cols]
+                frame = body.body_frame()
+                J_B = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, self._zero3, W, W)
                 mask = (np.abs(J_B).max(axis=0) > 0.0).astype(float)  # joints that move the body
                 p_B = np.array([0.1, -0.2, 0.3])
-                J_p = plant.CalcJacobianTranslationalVelocity(ctx, _KV, frame, p_B, W, W)[:, cols]
+                J_p = plant.CalcJacobianTranslationalVelocity(ctx, _KV, frame, p_B, W, W)
                 r = plant.CalcPointsPositions(ctx, frame, p_B, W)[:, 0] - p_E[k]
                 shifted = (J_E[k][3:] - (r @ _SKEW).reshape(3, 3) @ J_E[k][:3]) * mask
                 if np.abs(shifted - J_p).max() > 1e-9 * (1.0 + np.abs(J_p).max()):
@@ -186,16 +187,6 @@ class ApfLawBase(LeafSystem):
         self._mask = np.array(masks)[:, None, :]  # (rows, 1, 6): broadcasts over a Jacobian's 3 rows
         self._is_left = [k == 0 for k in arm_of_row]
 
-    def _rows_for(self, m: int):
-        """Arm of each row and the (2, M) matrix that sums each arm's rows, for m repelling pairs.
-        Rows: the two end-effectors, then the m left witnesses, then the m right witnesses."""
-        if m not in self._sum_rows:
-            arm = np.repeat(np.array([0, 1, 0, 1], dtype=np.intp), [1, 1, m, m])
-            S = np.zeros((2, 2 + 2 * m))
-            S[arm, np.arange(2 + 2 * m)] = 1.0
-            self._sum_rows[m], self._arm_rows[m] = S, arm
-        return self._arm_rows[m], self._sum_rows[m]
-
     # -- the update -------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
@@ -207,11 +198,12 @@ class ApfLawBase(LeafSystem):
             self.bind_geometry(query.inspector())
         goals = self._goal_port.Eval(context).reshape(2, 3) if self._goals_connected else self._goals
         plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
-        (ee_l, ee_r), (c_l, c_r) = self._ee, self._cols
+        ee_l, ee_r = self._ee
         plant.SetPositions(ctx, x[:self._nq])
-        # Per arm: [J_ω; J_v] of the end-effector (6 × 6, this arm's joints) and its position.
-        J_E = np.array((plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_l, z3, W, W)[:, c_l],
-                        plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_r, z3, W, W)[:, c_r]))
+        # Per arm: [J_ω; J_v] of the end-effector (6 × nv: the other arm's columns are zero) and its
+        # position. Keeping all nv columns makes the sum over every row (Eq 23) the plant's v.
+        J_E = np.array((plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_l, z3, W, W),
+                        plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_r, z3, W, W)))
         p_E = np.concatenate((plant.CalcPointsPositions(ctx, ee_l, z3, W),
                               plant.CalcPointsPositions(ctx, ee_r, z3, W)), axis=1).T
         e = goals - p_E
@@ -226,11 +218,13 @@ class ApfLawBase(LeafSystem):
         else:
             d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_scene_graph(query)
         m = len(dist)
-        arm, S = self._rows_for(m)
         if m:
-            P = np.concatenate((p_E, p_l, p_r))
+            # Rows: the two end-effectors, the m left witnesses, the m right witnesses.
+            arm = self._arm_rows.get(m)
+            if arm is None:
+                arm = self._arm_rows[m] = np.repeat(np.array([0, 1, 0, 1], dtype=np.intp), [1, 1, m, m])
             J_arm = J_E[arm]
-            r = P - p_E[arm]
+            r = np.concatenate((p_E, p_l, p_r)) - p_E[arm]
             J = J_arm[:, 3:] - (r @ _SKEW).reshape(-1, 3, 3) @ J_arm[:, :3]
             J *= self._mask[rows]
             # Eq 19–20 (Eq 12 for T-APF): speed = w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor,
@@ -252,25 +246,27 @@ class ApfLawBase(LeafSystem):
         else:
             J, V = J_E[:, 3:], V_att
 
-        # Eq 21–22 (Jᵀ for T-APF) for every row at once, then the sum of each arm's rows (Eq 23).
-        Q = S @ self._map(J, V)
-        Q[0], mode_l = self._finish(0, Q[0], en0, m > 0, context)
-        Q[1], mode_r = self._finish(1, Q[1], en1, m > 0, context)
-        # Joint velocity limits, per arm, direction kept.
-        scale = (np.abs(Q) * self._inv_v_limits).max(axis=1)
-        s0, s1 = scale.tolist()
-        if s0 > 1.0 or s1 > 1.0:
-            Q /= np.maximum(scale, 1.0)[:, None]
+        # Eq 21–23 (Jᵀ for T-APF): every row mapped and summed at once, in the plant's v order.
+        qd = self._map(J, V)
+        c_l, c_r = self._cols
+        q_l, mode_l = self._finish(0, qd[c_l], en0, m > 0, context)
+        q_r, mode_r = self._finish(1, qd[c_r], en1, m > 0, context)
+        if mode_l == MODE_DISTURBED:
+            qd[c_l] = q_l
+        if mode_r == MODE_DISTURBED:
+            qd[c_r] = q_r
+        # Joint velocity limits, per arm, direction kept (rarely active: one test when not).
+        ratio = np.abs(qd) * self._inv_v_limit
+        if ratio.max() > 1.0:
+            for c in self._cols:
+                s = ratio[c].max()
+                if s > 1.0:
+                    qd[c] /= s
 
         # Integrate into the desired state, within the position limits.
         desired = discrete_state.get_mutable_value(self._desired_index)
         q_des = desired[:self._nq]
-        if self._q_identity:
-            q_new = q_des + Q.ravel() * self._dt
-        else:
-            q_new = q_des.copy()
-            q_new[self._q_all] += Q.ravel() * self._dt  # q̇ = v for the arms' revolute joints
-        q_new = np.minimum(np.maximum(q_new, self._q_lower), self._q_upper)
+        q_new = np.minimum(np.maximum(q_des + qd * self._dt, self._q_lower), self._q_upper)
         desired[self._nq:] = (q_new - q_des) * self._inv_dt
         desired[:self._nq] = q_new
 
@@ -422,7 +418,7 @@ class ApfLawBase(LeafSystem):
         raise NotImplementedError
 
     def _map(self, J, V) -> np.ndarray:
-        """Joint velocities (M, 6) of Cartesian speeds V (M, 3) at Jacobians J (M, 3, 6), row by row."""
+        """Σ over rows of the joint velocities of Cartesian speeds V (M, 3) at Jacobians J (M, 3, nv)."""
         raise NotImplementedError
 
     def _finish(self, k, qd, en, repulsing, context):

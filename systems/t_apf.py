@@ -32,4 +32,4 @@ class TApfController(ApfLawBase):
         return self._params.eta, 0.0                                       # Eq 12: η (1/ρ − 1/p1)/ρ²
 
     def _map(self, J, F):
-        return self._params.transpose_gain * (J.transpose(0, 2, 1) @ F[:, :, None])[:, :, 0]  # J_Eᵀ F_a, J_mᵀ F_r (Eq 14)
+        return self._params.transpose_gain * (F.ravel() @ J.reshape(-1, J.shape[2]))  # Σ J_Eᵀ F_a + J_mᵀ F_r (Eq 14)

@@ -42,7 +42,7 @@ class VpApfController(ApfLawBase):
                          pair_band=params.pair_band, clearance_floor=params.clearance_floor)
         self._params = params
         self._seed = int(seed)
-        self._l2I = params.damping ** 2 * np.eye(3)
+        self._l2 = params.damping ** 2
 
     def _attraction_gain(self, en):
         P = self._params
@@ -56,11 +56,22 @@ class VpApfController(ApfLawBase):
         return P.eta * g ** P.n, (0.5 * P.n * P.eta * g ** (P.n - 1.0) if g > 0.0 else 0.0)
 
     def _map(self, J, V):
-        # Eq 21–22 for all rows at once: J⁺v = Jᵀ (J Jᵀ + λ² I)⁻¹ v (as `damped_pinv_apply`), one solve.
-        Jt = J.transpose(0, 2, 1)
-        A = J @ Jt
-        A += self._l2I
-        return (Jt @ np.linalg.solve(A, V[:, :, None]))[:, :, 0]
+        # Eq 21–23: Σ_rows J⁺ v with J⁺ v = Jᵀ (J Jᵀ + λ² I)⁻¹ v (as `damped_pinv_apply`); each 3×3
+        # system in closed form on Python floats (adjugate over determinant; J Jᵀ + λ² I is symmetric
+        # positive definite, det ≥ λ⁶): for a step's 2–20 rows cheaper than numpy.linalg.solve in the
+        # closed loop (measured), then one product for the sum.
+        l2 = self._l2
+        y = []
+        for ((a, b, c), (_, d, e), (_, _, f)), (v0, v1, v2) in zip((J @ J.transpose(0, 2, 1)).tolist(), V.tolist()):
+            a += l2
+            d += l2
+            f += l2
+            c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+            c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+            det = a * c00 + b * c01 + c * c02
+            y += ((c00 * v0 + c01 * v1 + c02 * v2) / det, (c01 * v0 + c11 * v1 + c12 * v2) / det,
+                  (c02 * v0 + c12 * v1 + c22 * v2) / det)
+        return np.array(y) @ J.reshape(-1, J.shape[2])
 
     def _finish(self, k, qd, en, repulsing, context):
         P = self._params
