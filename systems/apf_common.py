@@ -320,6 +320,7 @@ class ApfLawBase(LeafSystem):
         self._hint = d_min
         row, is_left = self._row, self._is_left
         rows_l, rows_r, normals, points, poses, kept = [0, 1], [], [], [], [], []
+        pose_of = {}  # left geometry row -> its world pose (3 × 4): pairs often share a link
         for i in keep:
             pair = pairs[i]
             id_a, id_b = pair.id_A, pair.id_B
@@ -330,13 +331,18 @@ class ApfLawBase(LeafSystem):
                 rows_r.append(rb)
                 normals.append(pair.nhat_BA_W)
                 points.append(pair.p_ACa)
-                poses.append(query.GetPoseInWorld(id_a).GetAsMatrix34())
+                X = pose_of.get(ra)
+                if X is None:
+                    X = pose_of[ra] = query.GetPoseInWorld(id_a).GetAsMatrix34()
             else:
                 rows_l.append(rb)
                 rows_r.append(ra)
                 normals.append(-pair.nhat_BA_W)
                 points.append(pair.p_BCb)
-                poses.append(query.GetPoseInWorld(id_b).GetAsMatrix34())
+                X = pose_of.get(rb)
+                if X is None:
+                    X = pose_of[rb] = query.GetPoseInWorld(id_b).GetAsMatrix34()
+            poses.append(X)
         n_l = np.array(normals)
         if math.isnan(n_l.sum()):  # touching shapes: SceneGraph's normal is NaN
             for j, i in enumerate(keep):
