@@ -7,7 +7,10 @@ warm-up, repeated; medians with their spread, and the ratios the project's speed
   4. T-APF step no slower than VP-APF's.
 
 Two VP-APF variants are timed alongside: every pair inside p1 repelling (`pair_band: .inf`) and the
-numpy distance backend (`distance_backend: numpy`).
+numpy distance backend (`distance_backend: numpy`). And one baseline: `replay[vp_apf]`, the station
+alone following vp_apf's recorded desired state through a C++ TrajectorySource, i.e. the plant's cost
+for the motion the law produces (its arms move and come close, `hold`'s stand still), so that
+wall(vp_apf) − wall(replay) is what the law itself costs the loop.
 
 Timings are measurements of this machine and are never asserted in a test.
 """
@@ -27,12 +30,15 @@ PERF_METHODS = ("hold", "vp_apf", "t_apf", "diffik_qp")
 # VP-APF variants timed alongside (not targets): every pair repels, and the numpy distance backend.
 VARIANTS = {"vp_apf[pair_band=.inf]": ("vp_apf", "pair_band", math.inf),
             "vp_apf[distance_backend=numpy]": ("vp_apf", "distance_backend", "numpy")}
-RUNS = PERF_METHODS + tuple(VARIANTS)
+REPLAY = "replay[vp_apf]"
+RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY,)
 
 
-def _one(name: str, run: str, duration: float | None = None) -> dict:
-    from diagrams.simulation import build_simulation
+def _one(name: str, run: str, duration: float | None = None, recorded=None) -> dict:
+    from diagrams.simulation import build_replay, build_simulation
     sc = load_scenario(name)
+    if run == REPLAY:
+        return build_replay(sc, *recorded).run(duration)
     method, field, value = VARIANTS.get(run, (run, None, None))
     sc.method = method
     if field is not None:
@@ -46,13 +52,25 @@ def _stats(xs) -> dict:
             "max": round(float(a.max()), 4), "runs": [round(float(x), 4) for x in a]}
 
 
+def _record_vp_apf(scenario: str):
+    """(times, desired states) of one vp_apf run: the motion `replay[vp_apf]` repeats."""
+    from diagrams.simulation import build_simulation
+    sc = load_scenario(scenario)
+    sc.method = "vp_apf"
+    sim = build_simulation(sc)
+    sim.run()
+    log = sim.logs()["desired"]
+    return log.sample_times(), log.data()
+
+
 def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) -> dict:
+    recorded = _record_vp_apf(scenario)
     for m in RUNS:  # warm-up: imports, first-call costs, caches
-        _one(scenario, m, duration=0.5)
+        _one(scenario, m, duration=0.5, recorded=recorded)
     runs = {m: [] for m in RUNS}
     for r in range(repeat):
         for m in RUNS:  # interleaved, so that drifts of the machine hit every method alike
-            runs[m].append(_one(scenario, m))
+            runs[m].append(_one(scenario, m, recorded=recorded))
             if progress:
                 sys.stderr.write(f"\rrepeat {r + 1}/{repeat} {m:32s}")
                 sys.stderr.flush()
@@ -69,7 +87,7 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
             "step_p99_us": _stats([r["controller_step_us"]["p99"] for r in rs]) if rs[0]["controller_step_us"] else None,
         }
     M = out["methods"]
-    vp, ta, dq, ho = M["vp_apf"], M["t_apf"], M["diffik_qp"], M["hold"]
+    vp, ta, dq, ho, rp = M["vp_apf"], M["t_apf"], M["diffik_qp"], M["hold"], M[REPLAY]
     out["targets"] = {
         "vp_apf_step_median_us": {"value": vp["step_median_us"]["median"], "target": "<= 100"},
         "vp_apf_step_p99_us": {"value": vp["step_p99_us"]["median"], "target": "<= 500"},
@@ -83,6 +101,14 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
     for t in out["targets"].values():
         op, bound = t["target"].split()
         t["met"] = bool(t["value"] <= float(bound))
+    # Not targets: how the closed loop's wall time splits (per control update of the run).
+    n_updates = round(load_scenario(scenario).duration / load_scenario(scenario).control_period)
+    out["split"] = {
+        "wall_replay_over_hold": round(rp["wall_time_s"]["median"] / ho["wall_time_s"]["median"], 3),
+        "wall_vp_apf_over_replay": round(vp["wall_time_s"]["median"] / rp["wall_time_s"]["median"], 3),
+        "law_cost_per_update_us": round((vp["wall_time_s"]["median"] - rp["wall_time_s"]["median"]) / n_updates * 1e6, 1),
+        "motion_cost_per_update_us": round((rp["wall_time_s"]["median"] - ho["wall_time_s"]["median"]) / n_updates * 1e6, 1),
+    }
     return out
 
 
@@ -97,4 +123,7 @@ def markdown(result: dict) -> str:
     lines += ["", "| target | value | bound | met |", "|---|---|---|---|"]
     for name, t in result["targets"].items():
         lines.append(f"| {name} | {t['value']} | {t['target']} | {'yes' if t['met'] else 'no'} |")
+    if "split" in result:
+        lines += ["", "| split of the closed loop (not a target) | value |", "|---|---|"]
+        lines += [f"| {name} | {v} |" for name, v in result["split"].items()]
     return "\n".join(lines) + "\n"

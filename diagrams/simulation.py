@@ -134,3 +134,20 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True)
     plant_ctx = station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     station.plant.SetPositions(plant_ctx, station.q0)
     return Simulation(scenario, station, controller, diagram, simulator, visualizer)
+
+
+def build_replay(scenario: Scenario, times: np.ndarray, desired: np.ndarray) -> Simulation:
+    """The station alone following a recorded desired state (e.g. a law's `desired` log), through
+    Drake's C++ TrajectorySource (zero-order hold): what the plant costs for that motion, with no
+    law in the loop (`perf` uses it to split a closed loop's wall time)."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+    builder = DiagramBuilder()
+    station = add_dual_arm_station(builder, scenario)
+    source = builder.AddNamedSystem("replay", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, desired)))
+    builder.Connect(source.get_output_port(), station.desired_state_input)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    station.plant.SetPositions(station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), station.q0)
+    return Simulation(scenario, station, None, diagram, simulator)

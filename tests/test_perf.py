@@ -15,3 +15,7 @@ class TestPerf(unittest.TestCase):
             self.assertGreater(t["value"], 0.0)
             self.assertIsInstance(t["met"], bool)
         self.assertIn("| vp_apf |", perf.markdown(r))
+        # The replay baseline follows vp_apf's own motion: the plant's share of the closed loop.
+        self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_replay",
+                                           "law_cost_per_update_us", "motion_cost_per_update_us"})
+        self.assertGreater(r["split"]["wall_vp_apf_over_replay"], 0.0)

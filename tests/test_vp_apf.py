@@ -155,6 +155,43 @@ class TestVpApfSystem(unittest.TestCase):
         self.assertGreater(checked, 5)
 
 
+class TestGeometryBinding(unittest.TestCase):
+    def test_witness_jacobians_equal_drakes_own(self):
+        # The shifted end-effector Jacobian (ApfLawBase) against CalcJacobianTranslationalVelocity at
+        # the witness points themselves, for every arm body with a collision geometry.
+        from pydrake.multibody.tree import JacobianWrtVariable
+        from systems.apf_common import _SKEW
+        sim = build_simulation(load_scenario("paper"))
+        law, plant = sim.controller, sim.station.plant
+        ctx = plant.CreateDefaultContext()
+        W = plant.world_frame()
+        rng = np.random.default_rng(2)
+        for _ in range(20):
+            plant.SetPositions(ctx, rng.uniform(-2.5, 2.5, 12))
+            for arm in sim.station.arms:
+                k = 0 if arm.name == "left" else 1
+                J_E = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, arm.ee_frame, np.zeros(3), W, W)
+                p_E = plant.CalcPointsPositions(ctx, arm.ee_frame, np.zeros(3), W)[:, 0]
+                for gid, row in law._row.items():
+                    body = plant.GetBodyFromFrameId(sim.station.scene_graph.model_inspector().GetFrameId(gid))
+                    if body.model_instance() != arm.instance:
+                        continue
+                    p_B = rng.uniform(-0.1, 0.1, 3)
+                    p_W = plant.CalcPointsPositions(ctx, body.body_frame(), p_B, W)[:, 0]
+                    J = (J_E[3:] - ((p_W - p_E) @ _SKEW).reshape(3, 3) @ J_E[:3]) * law._mask[row]
+                    J_drake = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, body.body_frame(),
+                                                                      p_B, W, W)
+                    np.testing.assert_allclose(J, J_drake, atol=1e-12)
+                    self.assertEqual(law._is_left[row], k == 0)
+
+    def test_a_collision_body_beyond_the_end_effector_is_refused(self):
+        from diagrams.scenario import ScenarioError
+        sc = load_scenario("paper")
+        sc.ee_frame = "link3"  # link5's and link6's capsules move with joints 4–6, which E does not have
+        with self.assertRaisesRegex(ScenarioError, "not on the kinematic chain to the end-effector"):
+            build_simulation(sc, check_reach=False)
+
+
 class TestClosedLoop(unittest.TestCase):
     def test_same_seed_same_trajectory(self):
         runs = []
