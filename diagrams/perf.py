@@ -69,7 +69,9 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
         _one(scenario, m, duration=0.5, recorded=recorded)
     runs = {m: [] for m in RUNS}
     for r in range(repeat):
-        for m in RUNS:  # interleaved, so that drifts of the machine hit every method alike
+        # Interleaved, and in an order rotated every repeat, so that drifts of the machine (this VM's
+        # speed wanders by up to 2× over minutes) hit every method alike.
+        for m in RUNS[r % len(RUNS):] + RUNS[:r % len(RUNS)]:
             runs[m].append(_one(scenario, m, recorded=recorded))
             if progress:
                 sys.stderr.write(f"\rrepeat {r + 1}/{repeat} {m:32s}")
