@@ -24,6 +24,22 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     if scenario.method == "diffik_qp":
         from diagrams.diffik_qp import add_diffik_qp
         return add_diffik_qp(builder, station, scenario)
+    try:
+        law = _make_law(station, scenario, goal_q)
+    except ValueError as e:  # a robot the law cannot drive, or a backend it cannot use
+        raise ScenarioError(str(e)) from None
+    builder.AddNamedSystem(scenario.method, law)
+    if law.HasInputPort("estimated_state"):
+        builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
+        builder.Connect(station.query_output, law.GetInputPort("query_object"))
+        station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder,
+                                                       scenario.control_period)
+    builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
+    return law
+
+
+def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
+    """The LeafSystem of an avoiding or trajectory method, bound to the station's geometry."""
     goals = np.array([scenario.goal_left, scenario.goal_right])
     if scenario.method == "quintic":
         qf = station.q0.copy()
@@ -41,18 +57,8 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         raise ScenarioError(f"unknown method {scenario.method!r}")
     params = getattr(scenario, scenario.method, None)
     inspector = station.scene_graph.model_inspector()
-    try:
-        if hasattr(law, "bind_geometry"):
-            law.bind_geometry(inspector)
-        if getattr(params, "distance_backend", "scene_graph") == "numpy":
-            law.use_numpy_distance(inspector)
-    except ValueError as e:
-        raise ScenarioError(str(e)) from None
-    builder.AddNamedSystem(scenario.method, law)
-    if law.HasInputPort("estimated_state"):
-        builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
-        builder.Connect(station.query_output, law.GetInputPort("query_object"))
-        station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder,
-                                                       scenario.control_period)
-    builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
+    if hasattr(law, "bind_geometry"):
+        law.bind_geometry(inspector)
+    if getattr(params, "distance_backend", "scene_graph") == "numpy":
+        law.use_numpy_distance(inspector)
     return law

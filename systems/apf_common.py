@@ -12,15 +12,16 @@ The per-step path is a fixed, short list of Drake calls and batched numpy operat
     re-queried at d + p1 whenever the tight answer cannot be shown complete (so the pairs are exactly
     those of the d + p1 query, only fewer are wrapped for Python);
   - per repelling pair five reads (the two geometry ids, the normal, one witness point, one
-    geometry pose), nothing else in Python per pair;
+    geometry pose, shared by the pairs of one link) and the repulsion speed on Python floats;
   - one kinematics update of a scratch plant context made once here, and per arm one end-effector
     position and one spatial Jacobian J_E = [J_ω; J_v] (Drake);
   - every witness point's translational Jacobian from its arm's J_E by the rigid-body shift
         J_v(p) = (J_v(E) − [p − p_E]× J_ω) ⊙ mask_body,
     mask_body the joints that move the body (exact for a body on the chain to E; `bind_geometry`
     checks that against Drake's own Jacobian at the point and refuses other robots);
-  - one batched mapping of every attraction and repulsion speed to joint speeds (Eq 21–22: one
-    batched 3×3 solve for VP-APF's damped inverses) and one matrix product for the sums (Eq 23).
+  - every attraction and repulsion speed mapped to joint speeds at once (Eq 21–22: VP-APF's 3×3
+    damped solves in closed form on floats) and summed in one matrix product (Eq 23), the Jacobians
+    keeping all nv columns so that the sum is the plant's v.
 Subclasses give the law: `_attraction_gain`, `_repulsion_coefficients`, `_map`, `_finish`.
 """
 
