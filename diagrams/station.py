@@ -106,6 +106,19 @@ def load_dual_arm(plant, scene_graph, scenario: Scenario):
     return arms
 
 
+def _arm_geometry_if_needed(plant, scene_graph, arms):
+    """The arms' proximity geometry ids where the robot has collision geometry elsewhere too, else
+    None (then SceneGraph, with the station's filters, reports left-vs-right pairs only)."""
+    from pydrake.geometry import Role
+    inspector = scene_graph.model_inspector()
+    on_arms = set()
+    for arm in arms:
+        for b in arm.body_indices:
+            on_arms.update(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
+    every = set(inspector.GetAllGeometryIds(Role.kProximity))
+    return None if every <= on_arms else on_arms & every
+
+
 def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
     q0 = np.zeros(plant.num_positions())
     for arm, q in zip(arms, (scenario.q0_left, scenario.q0_right)):
@@ -171,7 +184,8 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
         builder.Connect(pick_gravity.get_output_port(), total.get_input_port(1))
         builder.Connect(total.get_output_port(), plant.get_actuation_input_port(arm.instance))
 
-    monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor())
+    monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(arm_geometry=_arm_geometry_if_needed(
+        plant, scene_graph, arms)))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
     period = scenario.control_period
     loggers = {

@@ -128,6 +128,7 @@ class ApfLawBase(LeafSystem):
         # Rows 0 and 1 are the two end-effectors.
         self._row = None
         self._mask = None
+        self._foreign = False
         self._backend = "scene_graph"
         self._capsules = None
         self._arm_rows = {}  # m -> arm of each row
@@ -163,9 +164,11 @@ class ApfLawBase(LeafSystem):
         J_E = [plant.CalcJacobianSpatialVelocity(ctx, _KV, f, self._zero3, W, W) for f in self._ee]
         p_E = [plant.CalcPointsPositions(ctx, f, self._zero3, W)[:, 0] for f in self._ee]
         row, masks, per_body = {}, [np.ones(self._nv), np.ones(self._nv)], {}
+        self._foreign = False  # proximity geometry on neither arm (a torso, a table): pairs to drop
         for gid in inspector.GetAllGeometryIds(Role.kProximity):
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             if body is None or body.index() not in self._body_to_arm:
+                self._foreign = True
                 continue
             k = self._body_to_arm[body.index()]
             if body.index() not in per_body:
@@ -185,7 +188,7 @@ class ApfLawBase(LeafSystem):
         arm_of_row = [0, 1] + [self._body_to_arm[plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()]
                                for g in row]
         self._row = row
-        self._mask = np.array(masks)[:, None, :]  # (rows, 1, 6): broadcasts over a Jacobian's 3 rows
+        self._mask = np.array(masks)[:, None, :]  # (rows, 1, nv): broadcasts over a Jacobian's 3 rows
         self._is_left = [k == 0 for k in arm_of_row]
 
     # -- the update -------------------------------------------------------------------------------
@@ -307,13 +310,11 @@ class ApfLawBase(LeafSystem):
         bound, hint = self._bound, self._hint + HINT_MARGIN
         pairs = None
         if hint + self._band < bound:
-            pairs = query.ComputeSignedDistancePairwiseClosestPoints(hint + self._band)
-            dist = [p.distance for p in pairs]
+            pairs, dist = self._query(query, hint + self._band)
             if not dist or min(dist) > hint:
                 pairs = None
         if pairs is None:
-            pairs = query.ComputeSignedDistancePairwiseClosestPoints(bound)
-            dist = [p.distance for p in pairs]
+            pairs, dist = self._query(query, bound)
         if not dist:
             self._hint = math.inf
             return math.inf, [], [], None, None, None, None
@@ -353,6 +354,14 @@ class ApfLawBase(LeafSystem):
         p_l = (X[:, :, :3] @ np.array(points)[:, :, None])[:, :, 0] + X[:, :, 3]
         p_r = p_l - np.array(kept)[:, None] * n_l  # p_left = p_right + distance · n̂
         return d_min, kept, weights, np.array(rows_l + rows_r), n_l, p_l, p_r
+
+    def _query(self, query, max_distance):
+        """SceneGraph's pairs within max_distance and their distances, left-vs-right only."""
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance)
+        if self._foreign:  # geometry on neither arm (a torso, a table): each arm is the other's obstacle
+            row = self._row
+            pairs = [p for p in pairs if p.id_A in row and p.id_B in row]
+        return pairs, [p.distance for p in pairs]
 
     def _pairs_numpy(self):
         """The paper's segment distance (Section 3.1) over every left-right capsule pair at once

@@ -192,6 +192,32 @@ class TestGeometryBinding(unittest.TestCase):
             build_simulation(sc, check_reach=False)
 
 
+class TestOtherCollisionGeometry(unittest.TestCase):
+    def test_a_torso_with_a_collision_box_is_not_an_obstacle(self):
+        # Each arm is the other's only obstacle (Section 3): torso-vs-arm pairs, which SceneGraph
+        # reports once the torso has a collision shape, are neither repelled nor counted.
+        with tempfile.TemporaryDirectory() as d:
+            write_package(Path(d), DualArmSpec(), package="torso_collision")
+            urdf = Path(d) / "torso.urdf"
+            text = urdf.read_text()
+            urdf.write_text(text.replace("</visual>", '</visual><collision name="torso_collision">'
+                                         '<origin xyz="0 0 -0.35" rpy="0 0 0"/><geometry>'
+                                         '<box size="0.2 0.36 0.6"/></geometry></collision>', 1))
+            base = dict(description="torso", duration=0.5, goal_left=[0.168, -0.0427, -0.354],
+                        goal_right=[0.618, 0.0427, -0.354], safety_distance=0.4)
+            with_box = Scenario(robot=str(Path(d) / "dual_arm.dmd.yaml"), **base)
+            sim = build_simulation(with_box)
+            self.assertIsNotNone(sim.diagram.GetSubsystemByName("clearance_monitor")._arm_geometry)
+            self.assertTrue(sim.controller._foreign)
+            m = sim.run()
+            tel = sim.logs()["telemetry"].data()
+            plain = build_simulation(Scenario(**base))
+            m_plain = plain.run()
+        # The torso lies within 0.1 m of the shoulders: had it counted, the distances would be < 0.1 m.
+        self.assertAlmostEqual(m["min_distance_m"], m_plain["min_distance_m"], delta=1e-6)
+        np.testing.assert_allclose(tel, plain.logs()["telemetry"].data(), atol=1e-9)
+
+
 class TestClosedLoop(unittest.TestCase):
     def test_same_seed_same_trajectory(self):
         runs = []
