@@ -10,7 +10,10 @@ Two VP-APF variants are timed alongside: every pair inside p1 repelling (`pair_b
 numpy distance backend (`distance_backend: numpy`). And one baseline: `replay[vp_apf]`, the station
 alone following vp_apf's recorded desired state through a C++ TrajectorySource, i.e. the plant's cost
 for the motion the law produces (its arms move and come close, `hold`'s stand still), so that
-wall(vp_apf) − wall(replay) is what the law itself costs the loop.
+wall(vp_apf) − wall(replay) is what the law itself costs the loop. And `floor[vp_apf]`: an instrument
+in vp_apf's place that makes vp_apf's per-update Drake calls and reads and none of its arithmetic,
+replaying vp_apf's recorded desired state (same motion, same pairs): the least any law that calls
+pydrake every update costs here.
 
 Timings are measurements of this machine and are never asserted in a test.
 """
@@ -21,17 +24,21 @@ import math
 import os
 import platform
 import sys
+import time
 
 import numpy as np
 
 from diagrams.scenario import load_scenario
+from systems.apf_common import _KV, HINT_MARGIN
+from systems.vp_apf import VpApfController
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "diffik_qp")
 # VP-APF variants timed alongside (not targets): every pair repels, and the numpy distance backend.
 VARIANTS = {"vp_apf[pair_band=.inf]": ("vp_apf", "pair_band", math.inf),
             "vp_apf[distance_backend=numpy]": ("vp_apf", "distance_backend", "numpy")}
 REPLAY = "replay[vp_apf]"
-RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY,)
+FLOOR = "floor[vp_apf]"
+RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
 
 
 def _one(name: str, run: str, duration: float | None = None, recorded=None) -> dict:
@@ -39,11 +46,80 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
     sc = load_scenario(name)
     if run == REPLAY:
         return build_replay(sc, *recorded).run(duration)
+    if run == FLOOR:
+        return _build_floor(sc, *recorded).run(duration)
     method, field, value = VARIANTS.get(run, (run, None, None))
     sc.method = method
     if field is not None:
         setattr(sc.vp_apf, field, value)
     return build_simulation(sc).run(duration)
+
+
+def _build_floor(sc, times, desired):
+    """vp_apf's diagram with `_DrakeCallsOnly` in the law's place (see the module docstring)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from diagrams.simulation import Simulation, simulator_config
+    from diagrams.station import add_dual_arm_station
+    builder = DiagramBuilder()
+    station = add_dual_arm_station(builder, sc)
+    goals = np.array([sc.goal_left, sc.goal_right])
+    law = builder.AddNamedSystem("floor", _DrakeCallsOnly(
+        desired.T, station.plant, station.arms, goals, sc.safety_distance, sc.control_period,
+        sc.goal_tolerance, station.q0, sc.vp_apf))
+    law.bind_geometry(station.scene_graph.model_inspector())
+    builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
+    builder.Connect(station.query_output, law.GetInputPort("query_object"))
+    builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(simulator_config(sc), simulator)
+    station.plant.SetPositions(station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), station.q0)
+    return Simulation(sc, station, law, diagram, simulator)
+
+
+class _DrakeCallsOnly(VpApfController):
+    """A benchmark instrument, not a controller: the Drake calls and reads of one vp_apf update
+    (ports, the kinematics update, both end-effector Jacobians and positions, the distance query
+    at the same bound, the kept pairs' ids, normals, witnesses and poses), none of its arithmetic;
+    the desired state is replayed from `recorded` (rows per control period)."""
+
+    def __init__(self, recorded, *args):
+        super().__init__(*args)
+        self._recorded = recorded
+
+    def _update(self, context, discrete_state):
+        t0 = time.perf_counter()
+        x = self._state_port.Eval(context)
+        query = self._query_port.Eval(context)
+        plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
+        plant.SetPositions(ctx, x[:self._nq])
+        for ee in self._ee:
+            plant.CalcJacobianSpatialVelocity(ctx, _KV, ee, z3, W, W)
+            plant.CalcPointsPositions(ctx, ee, z3, W)
+        hint = self._hint + HINT_MARGIN
+        pairs = None
+        if hint + self._band < self._bound:
+            pairs, dist = self._query(query, hint + self._band)
+            if not dist or min(dist) > hint:
+                pairs = None
+        if pairs is None:
+            pairs, dist = self._query(query, self._bound)
+        self._hint = math.inf
+        if dist:
+            self._hint, keep, _ = self._select(dist)
+            posed = set()
+            for i in keep:
+                pair = pairs[i]
+                id_a, id_b = pair.id_A, pair.id_B
+                ra, _ = self._row[id_a], self._row[id_b]
+                pair.nhat_BA_W, pair.p_ACa
+                if ra not in posed:
+                    posed.add(ra)
+                    query.GetPoseInWorld(id_a).GetAsMatrix34()
+        k = min(int(round(context.get_time() / self._dt)) + 1, len(self._recorded) - 1)
+        discrete_state.get_mutable_value(self._desired_index)[:] = self._recorded[k]
+        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
 
 def _stats(xs) -> dict:
@@ -110,6 +186,7 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
         "wall_vp_apf_over_replay": round(vp["wall_time_s"]["median"] / rp["wall_time_s"]["median"], 3),
         "law_cost_per_update_us": round((vp["wall_time_s"]["median"] - rp["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "motion_cost_per_update_us": round((rp["wall_time_s"]["median"] - ho["wall_time_s"]["median"]) / n_updates * 1e6, 1),
+        "floor_step_median_us": M[FLOOR]["step_median_us"]["median"],
     }
     return out
 

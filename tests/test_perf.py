@@ -17,5 +17,15 @@ class TestPerf(unittest.TestCase):
         self.assertIn("| vp_apf |", perf.markdown(r))
         # The replay baseline follows vp_apf's own motion: the plant's share of the closed loop.
         self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_replay",
-                                           "law_cost_per_update_us", "motion_cost_per_update_us"})
+                                           "law_cost_per_update_us", "motion_cost_per_update_us",
+                                           "floor_step_median_us"})
         self.assertGreater(r["split"]["wall_vp_apf_over_replay"], 0.0)
+
+    def test_floor_instrument_follows_vp_apfs_motion(self):
+        # The floor replays vp_apf's desired state: the same motion, hence the same distances.
+        rec = perf._record_vp_apf("paper")
+        floor = perf._one("paper", perf.FLOOR, duration=2.0, recorded=rec)
+        from diagrams.scenario import load_scenario
+        from diagrams.simulation import build_simulation
+        vp = build_simulation(load_scenario("paper")).run(2.0)
+        self.assertAlmostEqual(floor["min_distance_m"], vp["min_distance_m"], delta=1e-6)
