@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from diagrams.scenario import load_scenario
-from systems.apf_common import _KV, HINT_MARGIN
+from systems.apf_common import _KV
 from systems.vp_apf import VpApfController
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "diffik_qp")
@@ -57,9 +57,8 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
 
 def _build_floor(sc, times, desired):
     """vp_apf's diagram with `_DrakeCallsOnly` in the law's place (see the module docstring)."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from diagrams.simulation import Simulation, simulator_config
+    from diagrams.simulation import assemble
     from diagrams.station import add_dual_arm_station
     builder = DiagramBuilder()
     station = add_dual_arm_station(builder, sc)
@@ -71,11 +70,7 @@ def _build_floor(sc, times, desired):
     builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
     builder.Connect(station.query_output, law.GetInputPort("query_object"))
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(sc), simulator)
-    station.plant.SetPositions(station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), station.q0)
-    return Simulation(sc, station, law, diagram, simulator)
+    return assemble(builder, station, sc, law)
 
 
 class _DrakeCallsOnly(VpApfController):
@@ -97,14 +92,7 @@ class _DrakeCallsOnly(VpApfController):
         for ee in self._ee:
             plant.CalcJacobianSpatialVelocity(ctx, _KV, ee, z3, W, W)
             plant.CalcPointsPositions(ctx, ee, z3, W)
-        hint = self._hint + HINT_MARGIN
-        pairs = None
-        if hint + self._band < self._bound:
-            pairs, dist = self._query(query, hint + self._band)
-            if not dist or min(dist) > hint:
-                pairs = None
-        if pairs is None:
-            pairs, dist = self._query(query, self._bound)
+        pairs, dist = self._nearby_pairs(query)
         self._hint = math.inf
         if dist:
             self._hint, keep, _ = self._select(dist)

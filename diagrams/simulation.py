@@ -128,6 +128,11 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True)
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
         visualizer = MeshcatVisualizer.AddToBuilder(
             builder, station.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 32))
+    return assemble(builder, station, scenario, controller, visualizer)
+
+
+def assemble(builder, station: DualArmStation, scenario: Scenario, controller=None, visualizer=None) -> Simulation:
+    """Build the diagram, give it the scenario's simulator configuration and start the plant at q0."""
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ApplySimulatorConfig(simulator_config(scenario), simulator)
@@ -146,8 +151,4 @@ def build_replay(scenario: Scenario, times: np.ndarray, desired: np.ndarray) -> 
     station = add_dual_arm_station(builder, scenario)
     source = builder.AddNamedSystem("replay", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, desired)))
     builder.Connect(source.get_output_port(), station.desired_state_input)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(scenario), simulator)
-    station.plant.SetPositions(station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), station.q0)
-    return Simulation(scenario, station, None, diagram, simulator)
+    return assemble(builder, station, scenario)

@@ -105,6 +105,7 @@ class ApfLawBase(LeafSystem):
         self._d = float(safety_distance)
         self._p1 = float(influence_distance)
         self._bound = self._d + self._p1
+        self._inv_p1 = 1.0 / self._p1
         self._dt = float(control_period)
         self._tol = float(goal_tolerance)
         self._band = float(pair_band)
@@ -234,7 +235,7 @@ class ApfLawBase(LeafSystem):
             # Eq 19–20 (Eq 12 for T-APF): speed = w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor,
             # with each arm's (c1, c2); Python floats (a handful per step).
             (c1l, c2l), (c1r, c2r) = self._repulsion_coefficients(en0), self._repulsion_coefficients(en1)
-            d, floor, inv_p1 = self._d, self._floor, 1.0 / self._p1
+            d, floor, inv_p1 = self._d, self._floor, self._inv_p1
             s_l, s_r = [], []
             for d_i, w in zip(dist, weights):
                 rho = d_i - d
@@ -307,14 +308,7 @@ class ApfLawBase(LeafSystem):
         d + p1) whose closest pair lies within h + margin has reported every pair within band of
         it (all of them lie below B), so it equals the d + p1 query's answer for this law; otherwise
         the d + p1 query is made."""
-        bound, hint = self._bound, self._hint + HINT_MARGIN
-        pairs = None
-        if hint + self._band < bound:
-            pairs, dist = self._query(query, hint + self._band)
-            if not dist or min(dist) > hint:
-                pairs = None
-        if pairs is None:
-            pairs, dist = self._query(query, bound)
+        pairs, dist = self._nearby_pairs(query)
         if not dist:
             self._hint = math.inf
             return math.inf, [], [], None, None, None, None
@@ -354,6 +348,16 @@ class ApfLawBase(LeafSystem):
         p_l = (X[:, :, :3] @ np.array(points)[:, :, None])[:, :, 0] + X[:, :, 3]
         p_r = p_l - np.array(kept)[:, None] * n_l  # p_left = p_right + distance · n̂
         return d_min, kept, weights, np.array(rows_l + rows_r), n_l, p_l, p_r
+
+    def _nearby_pairs(self, query):
+        """The left-vs-right pairs (and distances) this law needs: the d + p1 query's answer, asked
+        at the tight bound first (see _pairs_scene_graph)."""
+        hint = self._hint + HINT_MARGIN
+        if hint + self._band < self._bound:
+            pairs, dist = self._query(query, hint + self._band)
+            if dist and min(dist) <= hint:
+                return pairs, dist
+        return self._query(query, self._bound)
 
     def _query(self, query, max_distance):
         """SceneGraph's pairs within max_distance and their distances, left-vs-right only."""
