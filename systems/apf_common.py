@@ -225,28 +225,8 @@ class ApfLawBase(LeafSystem):
         m = len(dist)
         if m:
             # Rows: the two end-effectors, the m left witnesses, the m right witnesses.
-            arm = self._arm_rows.get(m)
-            if arm is None:
-                arm = self._arm_rows[m] = np.repeat(np.array([0, 1, 0, 1], dtype=np.intp), [1, 1, m, m])
-            J_arm = J_E[arm]
-            r = np.concatenate((p_E, p_l, p_r)) - p_E[arm]
-            J = J_arm[:, 3:] - (r @ _SKEW).reshape(-1, 3, 3) @ J_arm[:, :3]
-            J *= self._mask[rows]
-            # Eq 19–20 (Eq 12 for T-APF): speed = w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor,
-            # with each arm's (c1, c2); Python floats (a handful per step).
-            (c1l, c2l), (c1r, c2r) = self._repulsion_coefficients(en0), self._repulsion_coefficients(en1)
-            d, floor, inv_p1 = self._d, self._floor, self._inv_p1
-            s_l, s_r = [], []
-            for d_i, w in zip(dist, weights):
-                rho = d_i - d
-                if rho < floor:
-                    rho = floor
-                a = 1.0 / rho - inv_p1
-                if a < 0.0:
-                    a = 0.0
-                b1, b2 = w * a / (rho * rho), w * a * a
-                s_l.append(c1l * b1 + c2l * b2)
-                s_r.append(-(c1r * b1 + c2r * b2))  # the right witness moves along −n̂
+            J = self._row_jacobians(J_E, p_E, rows, p_l, p_r)
+            s_l, s_r = self._repulsion_speeds(dist, weights, en0, en1)
             V = np.concatenate((V_att, (np.array((s_l, s_r))[:, :, None] * n_l).reshape(-1, 3)))
         else:
             J, V = J_E[:, 3:], V_att
@@ -260,20 +240,7 @@ class ApfLawBase(LeafSystem):
             qd[c_l] = q_l
         if mode_r == MODE_DISTURBED:
             qd[c_r] = q_r
-        # Joint velocity limits, per arm, direction kept (rarely active: one test when not).
-        ratio = np.abs(qd) * self._inv_v_limit
-        if ratio.max() > 1.0:
-            for c in self._cols:
-                s = ratio[c].max()
-                if s > 1.0:
-                    qd[c] /= s
-
-        # Integrate into the desired state, within the position limits.
-        desired = discrete_state.get_mutable_value(self._desired_index)
-        q_des = desired[:self._nq]
-        q_new = np.minimum(np.maximum(q_des + qd * self._dt, self._q_lower), self._q_upper)
-        desired[self._nq:] = (q_new - q_des) * self._inv_dt
-        desired[:self._nq] = q_new
+        self._command(discrete_state, qd)
 
         tel = [d_min, d_min - self._d]
         if m:
@@ -285,6 +252,55 @@ class ApfLawBase(LeafSystem):
         tel += [mode_l, mode_r, en0, en1, m]
         discrete_state.get_mutable_value(self._telemetry_index)[:] = tel
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+
+    def _repulsion_speeds(self, dist, weights, en0, en1):
+        """Per repelling pair, the signed repulsion speeds of its left and right witness along n̂.
+
+        Eq 19–20 (Eq 12 for T-APF): speed = w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor,
+        with each arm's (c1, c2); Python floats (a handful per step)."""
+        (c1l, c2l), (c1r, c2r) = self._repulsion_coefficients(en0), self._repulsion_coefficients(en1)
+        d, floor, inv_p1 = self._d, self._floor, self._inv_p1
+        s_l, s_r = [], []
+        for d_i, w in zip(dist, weights):
+            rho = d_i - d
+            if rho < floor:
+                rho = floor
+            a = 1.0 / rho - inv_p1
+            if a < 0.0:
+                a = 0.0
+            b1, b2 = w * a / (rho * rho), w * a * a
+            s_l.append(c1l * b1 + c2l * b2)
+            s_r.append(-(c1r * b1 + c2r * b2))  # the right witness moves along −n̂
+        return s_l, s_r
+
+    def _command(self, discrete_state, qd) -> None:
+        """Limit q̇ to the joint velocity limits (per arm, direction kept; rarely active) and integrate
+        it into the desired state, within the position limits."""
+        ratio = np.abs(qd) * self._inv_v_limit
+        if ratio.max() > 1.0:
+            for c in self._cols:
+                s = ratio[c].max()
+                if s > 1.0:
+                    qd[c] /= s
+        desired = discrete_state.get_mutable_value(self._desired_index)
+        q_des = desired[:self._nq]
+        q_new = np.minimum(np.maximum(q_des + qd * self._dt, self._q_lower), self._q_upper)
+        desired[self._nq:] = (q_new - q_des) * self._inv_dt
+        desired[:self._nq] = q_new
+
+    def _row_jacobians(self, J_E, p_E, rows, p_l, p_r):
+        """(2 + 2m, 3, nv) translational Jacobians of the rows [end-effectors, m left witnesses, m
+        right witnesses], each its arm's end-effector spatial Jacobian shifted to the point (module
+        docstring) and masked to the joints that move the point's body."""
+        m = len(p_l)
+        arm = self._arm_rows.get(m)
+        if arm is None:
+            arm = self._arm_rows[m] = np.repeat(np.array([0, 1, 0, 1], dtype=np.intp), [1, 1, m, m])
+        J_arm = J_E[arm]
+        r = np.concatenate((p_E, p_l, p_r)) - p_E[arm]
+        J = J_arm[:, 3:] - (r @ _SKEW).reshape(-1, 3, 3) @ J_arm[:, :3]
+        J *= self._mask[rows]
+        return J
 
     # -- which pairs repel ------------------------------------------------------------------------
     def _select(self, dist: list):

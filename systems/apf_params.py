@@ -125,3 +125,74 @@ class DiffIkParams:
 
     def validate(self, prefix: str = "diffik_qp") -> None:
         _check(self, prefix, nonneg=("posture_gain",), positive=("p1", "max_speed", "k_vx", "cartesian_qp_weight"))
+
+
+LEADERS = ("auto", "left", "right")
+
+
+@dataclass
+class VpApfPlusParams(VpApfParams):
+    """`vp_apf_plus`: our law on top of VP-APF (every VpApfParams field keeps its meaning). Each
+    component has a switch, so that its contribution can be measured (README, ablation table).
+
+    Args:
+        goal_posture: pull each arm, in the null space of its end-effector task, towards a goal
+            configuration that holds both goals with the arms d + plan_margin apart (Drake's
+            InverseKinematics with a minimum-distance constraint), at `posture_gain`.
+        plan: look ahead once at the start and again when the watchdog fires: a collision-free
+            joint-space path to the goal posture (straight, arm by arm, else RRT-Connect, every edge
+            checked by Drake's SceneGraphCollisionChecker at d + plan_margin), followed as a moving
+            goal (the end-effector's goal and the goal posture move along the path).
+        null_space: map the repulsion at points other than the end-effector's link into the null space
+            of the end-effector task (Maciejewski & Klein 1985), fully only inside `critical_clearance`,
+            and keep joints `limit_band` away from their limits there; off: the posture and limit
+            terms and every repulsion act in full, as VP-APF's Eq 22.
+        circulation: [-], tangential speed at each repelling pair as a fraction of its repulsion
+            speed, in one rotation sense shared by both arms (mirror images), chosen from the
+            nominal relative motion when the pair comes into range and held while it stays (Becker
+            et al. 2021); 0 switches it off.
+        watchdog: detect a deadlock (both arms slower than `watchdog_speed`, not at their targets,
+            closer than d + p1, for `watchdog_time`) and resolve it: the leader keeps its goal, the
+            follower yields (goes to the goal posture nearest its goal that keeps d + plan_margin) for
+            at most `yield_time`, then both replan to their own goals.
+        leader: auto (the arm nearer its goal), left or right: which arm keeps its goal when they
+            conflict (at the start, for goals that cannot be held together) or deadlock.
+        plan_margin: [m], clearance above d that the goal posture and the path keep.
+        posture_gain: [1/s].
+        path_speed: [m/s], the path's end-effector speed (the default is ζ·p0, VP-APF's saturated
+            attraction); path_joint_speed: [rad/s], its joint speed.
+        track_error: [rad], the path's reference waits for the arms: it advances at
+            (1 − e/track_error) of its speed, e the largest joint error of the commanded posture.
+        critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
+        limit_band: [rad], limit_gain: [1/s], the joint-limit term (null_space).
+        watchdog_speed: [rad/s], watchdog_time, yield_time: [s].
+    """
+
+    goal_posture: bool = True
+    plan: bool = True
+    null_space: bool = True
+    circulation: float = 0.0
+    watchdog: bool = True
+    leader: str = "auto"
+    plan_margin: float = 0.02
+    posture_gain: float = 2.0
+    path_speed: float = 0.3
+    path_joint_speed: float = 1.5
+    track_error: float = 0.3
+    critical_clearance: float = 0.02
+    limit_band: float = 0.3
+    limit_gain: float = 2.0
+    watchdog_speed: float = 0.05
+    watchdog_time: float = 0.5
+    yield_time: float = 3.0
+
+    def validate(self, prefix: str = "vp_apf_plus") -> None:
+        super().validate(prefix)
+        if self.leader not in LEADERS:
+            raise ValueError(f"{prefix}.leader must be one of {', '.join(LEADERS)}, got {self.leader!r}")
+        for name in ("goal_posture", "plan", "null_space", "watchdog"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{prefix}.{name} must be true or false, got {getattr(self, name)!r}")
+        _check(self, prefix, nonneg=("circulation", "plan_margin", "posture_gain", "critical_clearance",
+                                     "limit_band", "limit_gain", "watchdog_speed"),
+               positive=("path_speed", "path_joint_speed", "track_error", "watchdog_time", "yield_time"))

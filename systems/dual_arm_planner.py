@@ -1,0 +1,205 @@
+"""DualArmPlanner: the look-ahead of `vp_apf_plus` — a goal posture for both arms and a short
+collision-free joint-space path to it, with Drake's own tools.
+
+  * Goal posture (`goal_configuration`): Drake's `InverseKinematics` over both arms: each
+    end-effector on its goal, the arms at least d + margin apart
+    (`AddMinimumDistanceLowerBoundConstraint`, the same query as `diagrams.feasibility`), as near the
+    start configuration as possible. On conflicting goals (no such posture exists) the leader's
+    end-effector is held on its goal and the follower's is pulled as close to its own as the
+    distance constraint allows (`AddPositionCost`): one arm reaches, the other yields.
+  * Path (`path`): the straight joint-space segment, then the two arm-by-arm paths (left first,
+    right first), then a bidirectional RRT (RRT-Connect, Kuffner & LaValle 2000) with shortcutting;
+    every edge is checked by Drake's `SceneGraphCollisionChecker` with the robot–robot padding
+    d + margin, so every configuration of the path keeps the arms that far apart (up to the
+    checker's interpolation step). The RRT is the one piece written here: pydrake has no sampling
+    planner.
+
+Everything is deterministic in the `rng` it is given. The planner owns its own plant (the
+checker's), built once; it never touches the simulated plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.solvers import Solve
+
+
+class DualArmPlanner:
+    """Goal postures and joint-space paths for the two arms of one robot (see module docstring).
+
+    Args:
+        load: a function (plant, scene_graph) -> (left, right) `ArmHandles` that parses the robot,
+            finalizes the plant and applies the station's collision filters (`diagrams.station.
+            load_dual_arm` bound to a scenario).
+        safety_distance: d [m].
+        margin: [m], the postures and paths keep the arms d + margin apart.
+        edge_step: [rad], the collision checker's interpolation step along an edge.
+    """
+
+    def __init__(self, *, load, safety_distance: float, margin: float, edge_step: float = 0.02):
+        rb = RobotDiagramBuilder(time_step=0.0)
+        self.arms = load(rb.plant(), rb.scene_graph())
+        self._model = rb.Build()
+        self.plant = self._model.plant()
+        self.clearance = float(safety_distance) + float(margin)
+        self.checker = SceneGraphCollisionChecker(
+            model=self._model, robot_model_instances=[a.instance for a in self.arms], edge_step_size=edge_step,
+            env_collision_padding=0.0, self_collision_padding=self.clearance)
+        self._root = self._model.CreateDefaultContext()
+        self._ctx = self.plant.GetMyMutableContextFromRoot(self._root)
+        self._sg_ctx = self._model.scene_graph().GetMyContextFromRoot(self._root)
+        nq = self.plant.num_positions()
+        self.q_lower, self.q_upper = np.full(nq, -np.inf), np.full(nq, np.inf)
+        for a in self.arms:
+            self.q_lower[a.q_indices], self.q_upper[a.q_indices] = a.q_lower, a.q_upper
+
+    # -- queries ----------------------------------------------------------------------------------
+    def distance(self, q) -> float:
+        """Minimum signed distance between the arms at q (SceneGraph, left-vs-right pairs)."""
+        self.plant.SetPositions(self._ctx, q)
+        query = self._model.scene_graph().get_query_output_port().Eval(self._sg_ctx)
+        return min((p.distance for p in query.ComputeSignedDistancePairwiseClosestPoints(np.inf)), default=np.inf)
+
+    def ee_positions(self, q) -> np.ndarray:
+        """(2, 3) end-effector positions at q."""
+        self.plant.SetPositions(self._ctx, q)
+        return np.array([a.ee_frame.CalcPoseInWorld(self._ctx).translation() for a in self.arms])
+
+    def free(self, q) -> bool:
+        return bool(self.checker.CheckConfigCollisionFree(q))
+
+    def edge_free(self, q0, q1) -> bool:
+        return bool(self.checker.CheckEdgeCollisionFree(q0, q1))
+
+    # -- goal posture -----------------------------------------------------------------------------
+    def goal_configuration(self, q_start, goals, rng, leader: int | None = None, seeds: int = 6,
+                           tol: float = 1e-4):
+        """A configuration near q_start with both end-effectors on `goals` and the arms d + margin
+        apart; with `leader` (0 left, 1 right) only the leader's end-effector is constrained and
+        the follower's is pulled towards its goal. None if the solver finds none from any seed."""
+        W = self.plant.world_frame()
+        best = None
+        for k in range(seeds):
+            ik = InverseKinematics(self.plant, self._ctx)
+            for i, (arm, goal) in enumerate(zip(self.arms, goals)):
+                g = np.asarray(goal, dtype=float)
+                if leader is None or i == leader:
+                    ik.AddPositionConstraint(arm.ee_frame, np.zeros(3), W, g - tol, g + tol)
+                else:
+                    ik.AddPositionCost(W, g, arm.ee_frame, np.zeros(3), 100.0 * np.eye(3))
+            ik.AddMinimumDistanceLowerBoundConstraint(self.clearance + 0.002, self.clearance + 0.05)
+            prog = ik.prog()
+            prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
+            guess = q_start if k == 0 else rng.uniform(np.maximum(self.q_lower, -np.pi),
+                                                       np.minimum(self.q_upper, np.pi))
+            prog.SetInitialGuess(ik.q(), guess)
+            result = Solve(prog)
+            if not result.is_success():
+                continue
+            q = np.clip(result.GetSolution(ik.q()), self.q_lower, self.q_upper)
+            if not self.free(q):
+                continue
+            cost = float(np.sum((q - q_start) ** 2))
+            if leader is not None:
+                cost = float(np.linalg.norm(self.ee_positions(q)[1 - leader] - goals[1 - leader]))
+            if best is None or cost < best[0]:
+                best = (cost, q)
+            if leader is None and k == 0:
+                break  # the posture nearest the start: the shortest move
+        return None if best is None else best[1]
+
+    # -- path -------------------------------------------------------------------------------------
+    def path(self, q_start, q_goal, rng, max_iterations: int = 3000, step: float = 0.25):
+        """Waypoints (K, nq) from q_start to q_goal whose edges are all collision-free at d + margin,
+        or None. q_start itself may be inside the padding (a start near d): its first edge is then
+        accepted if it does not bring the arms closer."""
+        q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
+        if not self.free(q_goal):
+            return None
+        start_ok = self.free(q_start)
+        edge = self.edge_free if start_ok else self._edge_from_inside(q_start)
+        # The trivial paths: straight, then one arm at a time.
+        candidates = [[q_start, q_goal]]
+        for first in self.arms:
+            mid = q_start.copy()
+            mid[first.q_indices] = q_goal[first.q_indices]
+            candidates.append([q_start, mid, q_goal])
+        for c in candidates:
+            if all((edge if i == 0 else self.edge_free)(a, b) for i, (a, b) in enumerate(zip(c[:-1], c[1:]))):
+                return np.array(c)
+        path = self._rrt_connect(q_start, q_goal, rng, max_iterations, step, edge)
+        return None if path is None else self._shortcut(path, rng, edge)
+
+    def _edge_from_inside(self, q_start):
+        d0 = self.distance(q_start)
+
+        def edge(a, b):
+            if a is not q_start:
+                return self.edge_free(a, b)
+            # Leave the padded region without closing in: sample the edge until it is free again.
+            n = max(2, int(np.ceil(np.abs(b - a).max() / 0.02)))
+            for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+                q = a + s * (b - a)
+                if self.free(q):
+                    return self.edge_free(q, b)
+                if self.distance(q) < d0 - 1e-4:
+                    return False
+            return False
+        return edge
+
+    def _rrt_connect(self, q_start, q_goal, rng, max_iterations, step, start_edge):
+        lo, hi = np.maximum(self.q_lower, -np.pi), np.minimum(self.q_upper, np.pi)
+        trees = ([q_start], [q_goal])
+        parents = ([-1], [-1])
+
+        def extend(t, q_target, connect):
+            nodes = trees[t]
+            i = int(np.argmin([np.sum((n - q_target) ** 2) for n in nodes]))
+            while True:
+                q_near = nodes[i]
+                delta = q_target - q_near
+                dist = np.linalg.norm(delta)
+                q_new = q_target if dist <= step else q_near + step * delta / dist
+                ok = start_edge(q_near, q_new) if (t == 0 and i == 0) else self.edge_free(q_near, q_new)
+                if not ok:
+                    return None, False
+                nodes.append(q_new)
+                parents[t].append(i)
+                i = len(nodes) - 1
+                if dist <= step:
+                    return i, True
+                if not connect:
+                    return i, False
+
+        def branch(t, i):
+            out = []
+            while i >= 0:
+                out.append(trees[t][i])
+                i = parents[t][i]
+            return out
+
+        a = 0
+        for _ in range(max_iterations):
+            q_rand = q_goal if rng.random() < 0.1 else rng.uniform(lo, hi)
+            i_new, _ = extend(a, q_rand, connect=False)
+            if i_new is not None:
+                j, reached = extend(1 - a, trees[a][i_new], connect=True)
+                if reached:
+                    ia, ib = (i_new, j) if a == 0 else (j, i_new)
+                    return np.array(branch(0, ia)[::-1] + branch(1, ib)[1:])
+            a = 1 - a
+        return None
+
+    def _shortcut(self, path, rng, start_edge, rounds: int = 60):
+        path = list(path)
+        for _ in range(rounds):
+            if len(path) <= 2:
+                break
+            i, j = sorted(rng.choice(len(path), size=2, replace=False))
+            if j - i < 2:
+                continue
+            if (start_edge if i == 0 else self.edge_free)(path[i], path[j]):
+                path = path[:i + 1] + path[j:]
+        return np.array(path)
