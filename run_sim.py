@@ -105,7 +105,7 @@ def run_single(args) -> int:
     return 0
 
 
-COMPARE_METHODS = ("hold", "quintic", "t_apf", "vp_apf", "diffik_qp")
+COMPARE_METHODS = ("hold", "quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 COLUMNS = ("method", "wall_time_s", "iterations", "min_distance_m", "final_distance_m", "goal_error_m",
            "collided", "safety_violated", "reached")
 

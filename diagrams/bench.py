@@ -23,7 +23,7 @@ import numpy as np
 from diagrams.scenario import Scenario
 
 FAMILIES = ("free", "crossing", "conflicting")
-BENCH_METHODS = ("quintic", "t_apf", "vp_apf", "diffik_qp")
+BENCH_METHODS = ("quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 SAFETY_DISTANCE = 0.05
 MARGIN = 0.02
 # End-effector workspace shared by both arms (robot frame): in front of the torso, around the midline.
@@ -148,6 +148,9 @@ def _record(sim, metrics: dict, task: dict) -> dict:
     return {"family": task["family"], "index": task["index"], "method": metrics["method"],
             "min_distance_m": metrics["min_distance_m"], "collided": metrics["collided"],
             "safety_violated": metrics["safety_violated"], "reached": bool(reached),
+            "one_reached": bool(metrics["reached"]["left"] or metrics["reached"]["right"]),
+            "settled": bool(moved < 0.01), "yielded": metrics["yielded"],
+            "replans": metrics.get("replans"), "plan": metrics.get("plan"),
             "deadlock": bool(not reached and moved < 0.01),
             "time_to_goal_s": max(ttg.values()) if reached and None not in ttg.values() else None,
             "path_length_m": round(path, 6), "chatter": round(chatter, 3),
@@ -199,6 +202,8 @@ def summarize(records: list[dict], methods) -> dict:
                 "collision_rate": sum(r["collided"] for r in rs) / n,
                 "safety_violation_rate": sum(r["safety_violated"] for r in rs) / n,
                 "reach_rate": sum(r["reached"] for r in rs) / n,
+                "one_reached_rate": sum(r["one_reached"] for r in rs) / n,
+                "settled_rate": sum(r["settled"] for r in rs) / n,
                 "deadlock_rate": sum(r["deadlock"] for r in rs) / n,
                 "min_distance_m": _dist(r["min_distance_m"] for r in rs),
                 "time_to_goal_s": _dist(r["time_to_goal_s"] for r in rs),
@@ -240,7 +245,8 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
 
 
 def markdown(summary: dict) -> str:
-    cols = ["method", "family", "n", "collision", "violation", "reach", "deadlock", "min dist [m] p5/med",
+    cols = ["method", "family", "n", "collision", "violation", "reach", "one reached", "settled", "deadlock",
+            "min dist [m] p5/med",
             "time to goal [s] med", "path [m] med", "chatter med", "QP fails", "step µs med/p99"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for m, fams in summary["methods"].items():
@@ -249,7 +255,8 @@ def markdown(summary: dict) -> str:
                                   s["controller_step_us"])
             lines.append("| " + " | ".join([
                 m, fam, str(s["n"]), f"{s['collision_rate']:.2f}", f"{s['safety_violation_rate']:.2f}",
-                f"{s['reach_rate']:.2f}", f"{s['deadlock_rate']:.2f}",
+                f"{s['reach_rate']:.2f}", f"{s['one_reached_rate']:.2f}", f"{s['settled_rate']:.2f}",
+                f"{s['deadlock_rate']:.2f}",
                 f"{md['p5']:.3f}/{md['median']:.3f}" if md else "-", f"{tg['median']:.2f}" if tg else "-",
                 f"{pl['median']:.2f}" if pl else "-", f"{ch['median']:.3g}" if ch else "-",
                 "-" if s["qp_failure_steps"] is None else str(s["qp_failure_steps"]),

@@ -50,6 +50,17 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
         law = VpApfController(station.plant, station.arms, goals, scenario.safety_distance,
                               scenario.control_period, scenario.goal_tolerance, station.q0,
                               scenario.vp_apf, seed=scenario.seed)
+    elif scenario.method == "vp_apf_plus":
+        from functools import partial
+        from diagrams.station import load_dual_arm
+        from systems.dual_arm_planner import DualArmPlanner
+        from systems.vp_apf_plus import VpApfPlusController
+        P = scenario.vp_apf_plus
+        planner = DualArmPlanner(load=partial(load_dual_arm, scenario=scenario),
+                                 safety_distance=scenario.safety_distance, margin=P.plan_margin)
+        law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,
+                                  scenario.control_period, scenario.goal_tolerance, station.q0, P,
+                                  seed=scenario.seed, planner=planner)
     elif scenario.method == "t_apf":
         law = TApfController(station.plant, station.arms, goals, scenario.safety_distance,
                              scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf)

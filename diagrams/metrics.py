@@ -20,6 +20,14 @@ def _round(x, nd=6):
     return None if x is None else float(round(float(x), nd))
 
 
+def _law_summary(sim) -> dict:
+    """`yielded` (the arm that yielded, or None), and for vp_apf_plus its replans and plan kind."""
+    summary = getattr(sim.controller, "summary", None)
+    if summary is None:
+        return {"yielded": None}
+    return summary(sim.simulator.get_context())
+
+
 def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     """The `--json` record of a run (keys documented in the README)."""
     sc, station = sim.scenario, sim.station
@@ -68,6 +76,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "iterations": iterations,
         "controller_step_us": step_us,
         "qp_failure_steps": getattr(sim.controller, "qp_failure_steps", None),
+        **_law_summary(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),
     }

@@ -11,10 +11,10 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_load_typed
 
-from systems.apf_params import DiffIkParams, TApfParams, VpApfParams
+from systems.apf_params import DiffIkParams, TApfParams, VpApfParams, VpApfPlusParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
-METHODS = ("hold", "quintic", "t_apf", "vp_apf", "diffik_qp")
+METHODS = ("hold", "quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 
 
 class ScenarioError(ValueError):
@@ -53,11 +53,12 @@ class Scenario:
         control_period: [s], period of the controller's discrete update (paper: one iteration).
         duration: [s] of simulated time.
         time_step: [s], the MultibodyPlant's discrete step.
-        method: one of hold, quintic, t_apf, vp_apf, diffik_qp.
+        method: one of hold, quintic, t_apf, vp_apf, vp_apf_plus, diffik_qp.
         seed: seed of the random disturbance (Algorithm 1) and of anything else random.
         quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
         pid: joint PID gains.
-        vp_apf, t_apf: parameters of the two potential-field laws.
+        vp_apf, t_apf: parameters of the two potential-field laws of the paper.
+        vp_apf_plus: parameters of our law on top of VP-APF (`systems/vp_apf_plus.py`).
         diffik_qp: parameters of the QP peer (Drake's DifferentialInverseKinematicsSystem).
     """
 
@@ -80,6 +81,7 @@ class Scenario:
     quintic_move_time: float = 5.0
     pid: PidParams = field(default_factory=PidParams)
     vp_apf: VpApfParams = field(default_factory=VpApfParams)
+    vp_apf_plus: VpApfPlusParams = field(default_factory=VpApfPlusParams)
     t_apf: TApfParams = field(default_factory=TApfParams)
     diffik_qp: DiffIkParams = field(default_factory=DiffIkParams)
 
@@ -136,7 +138,7 @@ def validate(s: Scenario) -> None:
     _positive("pid.bandwidth", s.pid.bandwidth)
     _positive("pid.damping_ratio", s.pid.damping_ratio)
     _positive("pid.ki_ratio", s.pid.ki_ratio, allow_zero=True)
-    for name in ("vp_apf", "t_apf", "diffik_qp"):
+    for name in ("vp_apf", "vp_apf_plus", "t_apf", "diffik_qp"):
         try:
             getattr(s, name).validate(prefix=name)
         except ValueError as e:

@@ -152,15 +152,16 @@ class VpApfPlusParams(VpApfParams):
             nominal relative motion when the pair comes into range and held while it stays (Becker
             et al. 2021); 0 switches it off.
         watchdog: detect a deadlock (both arms slower than `watchdog_speed`, not at their targets,
-            closer than d + p1, for `watchdog_time`) and resolve it: the leader keeps its goal, the
-            follower yields (goes to the goal posture nearest its goal that keeps d + plan_margin) for
-            at most `yield_time`, then both replan to their own goals.
+            for `watchdog_time`) and resolve it: where the arms are closer than d + p1, the leader
+            keeps its goal, the follower yields (goes to the goal posture nearest its goal that keeps
+            d + plan_margin) for at most `yield_time`, then both replan to their own goals; elsewhere
+            both replan at once.
         leader: auto (the arm nearer its goal), left or right: which arm keeps its goal when they
             conflict (at the start, for goals that cannot be held together) or deadlock.
         plan_margin: [m], clearance above d that the goal posture and the path keep.
         posture_gain: [1/s].
-        path_speed: [m/s], the path's end-effector speed (the default is ζ·p0, VP-APF's saturated
-            attraction); path_joint_speed: [rad/s], its joint speed.
+        path_speed: [m/s], the path's largest end-effector speed; path_joint_speed: [rad/s], its
+            largest joint speed (below the joint limits, so that tracking has room).
         track_error: [rad], the path's reference waits for the arms: it advances at
             (1 − e/track_error) of its speed, e the largest joint error of the commanded posture.
         critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
@@ -176,8 +177,8 @@ class VpApfPlusParams(VpApfParams):
     leader: str = "auto"
     plan_margin: float = 0.02
     posture_gain: float = 2.0
-    path_speed: float = 0.3
-    path_joint_speed: float = 1.5
+    path_speed: float = 0.5
+    path_joint_speed: float = 1.8
     track_error: float = 0.3
     critical_clearance: float = 0.02
     limit_band: float = 0.3

@@ -43,7 +43,8 @@ class DualArmPlanner:
         self.arms = load(rb.plant(), rb.scene_graph())
         self._model = rb.Build()
         self.plant = self._model.plant()
-        self.clearance = float(safety_distance) + float(margin)
+        self.safety_distance = float(safety_distance)
+        self.clearance = self.safety_distance + float(margin)
         self.checker = SceneGraphCollisionChecker(
             model=self._model, robot_model_instances=[a.instance for a in self.arms], edge_step_size=edge_step,
             env_collision_padding=0.0, self_collision_padding=self.clearance)
@@ -51,9 +52,34 @@ class DualArmPlanner:
         self._ctx = self.plant.GetMyMutableContextFromRoot(self._root)
         self._sg_ctx = self._model.scene_graph().GetMyContextFromRoot(self._root)
         nq = self.plant.num_positions()
+        self.ee_depth = self._ee_depths(nq)
         self.q_lower, self.q_upper = np.full(nq, -np.inf), np.full(nq, np.inf)
         for a in self.arms:
             self.q_lower[a.q_indices], self.q_upper[a.q_indices] = a.q_lower, a.q_upper
+
+    def set_margin(self, margin: float) -> None:
+        """Postures and paths from now on keep the arms d + margin apart."""
+        self.clearance = self.safety_distance + float(margin)
+        self.checker.SetPaddingAllRobotRobotPairs(self.clearance)
+
+    def _ee_depths(self, nq) -> np.ndarray:
+        """How deep each end-effector point lies inside its own arm's collision geometry [m] (0 if
+        outside): two arms whose end-effectors are g apart are at most g − depth_L − depth_R apart."""
+        self.plant.SetPositions(self._ctx, np.zeros(nq))
+        query = self._model.scene_graph().get_query_output_port().Eval(self._sg_ctx)
+        depths = []
+        for arm in self.arms:
+            own = set()
+            for b in arm.body_indices:
+                own.update(self.plant.GetCollisionGeometriesForBody(self.plant.get_body(b)))
+            p = arm.ee_frame.CalcPoseInWorld(self._ctx).translation()
+            d = [r.distance for r in query.ComputeSignedDistanceToPoint(p) if r.id_G in own]
+            depths.append(max(0.0, -min(d, default=0.0)))
+        return np.array(depths)
+
+    def goals_conflict(self, goals, clearance: float) -> bool:
+        """True when no configuration holding both goals can keep the arms `clearance` apart (proof)."""
+        return float(np.linalg.norm(np.subtract(goals[0], goals[1]))) - self.ee_depth.sum() < clearance
 
     # -- queries ----------------------------------------------------------------------------------
     def distance(self, q) -> float:
@@ -74,44 +100,55 @@ class DualArmPlanner:
         return bool(self.checker.CheckEdgeCollisionFree(q0, q1))
 
     # -- goal posture -----------------------------------------------------------------------------
+    def _ik(self, q_start, goals, guess, leader, clearance, tol):
+        W = self.plant.world_frame()
+        ik = InverseKinematics(self.plant, self._ctx)
+        for i, (arm, goal) in enumerate(zip(self.arms, goals)):
+            g = np.asarray(goal, dtype=float)
+            if leader is None or i == leader:
+                ik.AddPositionConstraint(arm.ee_frame, np.zeros(3), W, g - tol, g + tol)
+            else:
+                ik.AddPositionCost(W, g, arm.ee_frame, np.zeros(3), 100.0 * np.eye(3))
+        if clearance:
+            ik.AddMinimumDistanceLowerBoundConstraint(self.clearance + 0.002, self.clearance + 0.05)
+        prog = ik.prog()
+        prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
+        prog.SetInitialGuess(ik.q(), guess)
+        result = Solve(prog)
+        if not result.is_success():
+            return None
+        return np.clip(result.GetSolution(ik.q()), self.q_lower, self.q_upper)
+
     def goal_configuration(self, q_start, goals, rng, leader: int | None = None, seeds: int = 6,
                            tol: float = 1e-4):
         """A configuration near q_start with both end-effectors on `goals` and the arms d + margin
         apart; with `leader` (0 left, 1 right) only the leader's end-effector is constrained and
-        the follower's is pulled towards its goal. None if the solver finds none from any seed."""
-        W = self.plant.world_frame()
-        best = None
+        the follower's is pulled towards its goal. The seeds: the nearest posture that ignores the
+        other arm, the start, then random postures; the best of the first two found is kept (the
+        nearest to the start, or for a yield the follower's nearest to its goal). None if none."""
+        q_start = np.asarray(q_start, dtype=float)
+        goals = np.asarray(goals, dtype=float)
+        free_ik = self._ik(q_start, goals, q_start, leader, clearance=False, tol=tol)
+        guesses = ([free_ik] if free_ik is not None else []) + [q_start]
+        best, found = None, 0
         for k in range(seeds):
-            ik = InverseKinematics(self.plant, self._ctx)
-            for i, (arm, goal) in enumerate(zip(self.arms, goals)):
-                g = np.asarray(goal, dtype=float)
-                if leader is None or i == leader:
-                    ik.AddPositionConstraint(arm.ee_frame, np.zeros(3), W, g - tol, g + tol)
-                else:
-                    ik.AddPositionCost(W, g, arm.ee_frame, np.zeros(3), 100.0 * np.eye(3))
-            ik.AddMinimumDistanceLowerBoundConstraint(self.clearance + 0.002, self.clearance + 0.05)
-            prog = ik.prog()
-            prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
-            guess = q_start if k == 0 else rng.uniform(np.maximum(self.q_lower, -np.pi),
-                                                       np.minimum(self.q_upper, np.pi))
-            prog.SetInitialGuess(ik.q(), guess)
-            result = Solve(prog)
-            if not result.is_success():
-                continue
-            q = np.clip(result.GetSolution(ik.q()), self.q_lower, self.q_upper)
-            if not self.free(q):
+            guess = guesses[k] if k < len(guesses) else rng.uniform(np.maximum(self.q_lower, -np.pi),
+                                                                   np.minimum(self.q_upper, np.pi))
+            q = self._ik(q_start, goals, guess, leader, clearance=True, tol=tol)
+            if q is None or not self.free(q):
                 continue
             cost = float(np.sum((q - q_start) ** 2))
             if leader is not None:
                 cost = float(np.linalg.norm(self.ee_positions(q)[1 - leader] - goals[1 - leader]))
             if best is None or cost < best[0]:
                 best = (cost, q)
-            if leader is None and k == 0:
-                break  # the posture nearest the start: the shortest move
+            found += 1
+            if found == 2:
+                break
         return None if best is None else best[1]
 
     # -- path -------------------------------------------------------------------------------------
-    def path(self, q_start, q_goal, rng, max_iterations: int = 3000, step: float = 0.25):
+    def path(self, q_start, q_goal, rng, max_iterations: int = 1500, step: float = 0.25):
         """Waypoints (K, nq) from q_start to q_goal whose edges are all collision-free at d + margin,
         or None. q_start itself may be inside the padding (a start near d): its first edge is then
         accepted if it does not bring the arms closer."""
@@ -130,7 +167,7 @@ class DualArmPlanner:
             if all((edge if i == 0 else self.edge_free)(a, b) for i, (a, b) in enumerate(zip(c[:-1], c[1:]))):
                 return np.array(c)
         path = self._rrt_connect(q_start, q_goal, rng, max_iterations, step, edge)
-        return None if path is None else self._shortcut(path, rng, edge)
+        return None if path is None else self._shortcut(path, edge)
 
     def _edge_from_inside(self, q_start):
         d0 = self.distance(q_start)
@@ -192,14 +229,14 @@ class DualArmPlanner:
             a = 1 - a
         return None
 
-    def _shortcut(self, path, rng, start_edge, rounds: int = 60):
+    def _shortcut(self, path, start_edge):
+        """Greedy shortcutting: from each kept waypoint, jump to the farthest one it sees directly."""
         path = list(path)
-        for _ in range(rounds):
-            if len(path) <= 2:
-                break
-            i, j = sorted(rng.choice(len(path), size=2, replace=False))
-            if j - i < 2:
-                continue
-            if (start_edge if i == 0 else self.edge_free)(path[i], path[j]):
-                path = path[:i + 1] + path[j:]
-        return np.array(path)
+        out, i = [path[0]], 0
+        while i < len(path) - 1:
+            j = len(path) - 1
+            while j > i + 1 and not (start_edge if i == 0 else self.edge_free)(path[i], path[j]):
+                j -= 1
+            out.append(path[j])
+            i = j
+        return np.array(out)
