@@ -161,7 +161,9 @@ class VpApfPlusParams(VpApfParams):
         plan_margin: [m], clearance above d that the goal posture and the path keep.
         posture_gain: [1/s].
         path_speed: [m/s], the path's largest end-effector speed; path_joint_speed: [rad/s], its
-            largest joint speed (below the joint limits, so that tracking has room).
+            largest joint speed (below the joint limits, so that tracking has room);
+            path_acceleration: [rad/s²], the reference's largest joint acceleration (it starts and
+            stops without a velocity step).
         track_error: [rad], the path's reference waits for the arms: it advances at
             (1 − e/track_error) of its speed, e the largest joint error of the commanded posture.
         critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
@@ -179,6 +181,7 @@ class VpApfPlusParams(VpApfParams):
     posture_gain: float = 2.0
     path_speed: float = 0.5
     path_joint_speed: float = 1.8
+    path_acceleration: float = 6.0
     track_error: float = 0.3
     critical_clearance: float = 0.02
     limit_band: float = 0.3
@@ -196,4 +199,5 @@ class VpApfPlusParams(VpApfParams):
                 raise ValueError(f"{prefix}.{name} must be true or false, got {getattr(self, name)!r}")
         _check(self, prefix, nonneg=("circulation", "plan_margin", "posture_gain", "critical_clearance",
                                      "limit_band", "limit_gain", "watchdog_speed"),
-               positive=("path_speed", "path_joint_speed", "track_error", "watchdog_time", "yield_time"))
+               positive=("path_speed", "path_joint_speed", "path_acceleration", "track_error", "watchdog_time",
+                         "yield_time"))

@@ -50,8 +50,8 @@ from systems.apf_params import VpApfPlusParams
 from systems.vp_apf import VpApfController
 
 # plan_status / memory layout (discrete state).
-S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, PLAN_OK, CLOSE = range(9)
-MEMORY = 9  # then the circulation axes, 3 per (left row, right row) pair
+S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, PLAN_OK, CLOSE, SPEED = range(10)
+MEMORY = 10  # then the circulation axes, 3 per (left row, right row) pair
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
 
@@ -59,13 +59,15 @@ _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
 @dataclass(frozen=True)
 class Plan:
     """A plan (immutable; replaced, never edited): dense waypoints W (K, nq), end-effector positions
-    along them E (K, 2, 3), segment durations T (K − 1,), the final end-effector targets (2, 3), the
+    along them E (K, 2, 3), segment durations T (K − 1,), the largest-joint distance left at each
+    waypoint D (K,), the final end-effector targets (2, 3), the
     goals it was made for, the arm that yields (−1: none), whether the goals conflict, and which path
     was found (straight, arm by arm, rrt, none)."""
 
     W: np.ndarray
     E: np.ndarray
     T: np.ndarray
+    D: np.ndarray
     targets: np.ndarray
     goals: np.ndarray
     yielding: int
@@ -125,12 +127,13 @@ class VpApfPlusController(VpApfController):
         dq = np.abs(np.diff(W, axis=0)).max(axis=1) if len(W) > 1 else np.zeros(0)
         dx = np.linalg.norm(np.diff(E, axis=0), axis=2).max(axis=1) if len(W) > 1 else np.zeros(0)
         T = np.maximum(np.maximum(dq / P.path_joint_speed, dx / P.path_speed), 1e-6)
-        return Plan(W, E, T, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
+        D = np.r_[np.cumsum(dq[::-1])[::-1], 0.0]  # remaining largest-joint distance at each waypoint
+        return Plan(W, E, T, D, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
                     conflict, kind)
 
     def _direct_plan(self, q, goals) -> Plan:
         """No posture, no path: the goals themselves (VP-APF's attraction)."""
-        return Plan(np.array([q]), self._ee_positions(q)[None], np.zeros(0), np.asarray(goals, dtype=float),
+        return Plan(np.array([q]), self._ee_positions(q)[None], np.zeros(0), np.zeros(1), np.asarray(goals, dtype=float),
                     np.asarray(goals, dtype=float), -1, False, "none")
 
     def _leader(self, q, goals) -> int:
@@ -262,11 +265,18 @@ class VpApfPlusController(VpApfController):
             q_ref = plan.W[i] + f * (plan.W[i + 1] - plan.W[i])
             p_ref = plan.E[i] + f * (plan.E[i + 1] - plan.E[i])
             gate = max(0.0, 1.0 - np.abs(q_ref - q_des).max() / P.track_error)
-            s_dot = gate / plan.T[i]
+            # The reference's joint speed, within the path's acceleration: ramped up from the last
+            # one, and down so that it can stop at the path's end (no velocity steps: no jerk).
+            step = plan.D[i] - plan.D[i + 1]  # this segment's largest joint step [rad]
+            speed = min(gate * step / plan.T[i], mem_old[SPEED] + P.path_acceleration * dt,
+                        math.sqrt(2.0 * P.path_acceleration * (plan.D[i] - f * step)))
+            mem[SPEED] = speed
+            s_dot = speed / max(step, 1e-12)
             qd_ff = s_dot * (plan.W[i + 1] - plan.W[i])
             mem[S] = min(s + s_dot * dt, K - 1)
         else:
             q_ref, p_ref, qd_ff = plan.W[-1], plan.targets, None
+            mem[SPEED] = 0.0
         if K == 1 or s >= K - 1:
             p_ref = plan.targets
 
