@@ -124,28 +124,32 @@ class DualArmPlanner:
         """A configuration near q_start with both end-effectors on `goals` and the arms d + margin
         apart; with `leader` (0 left, 1 right) only the leader's end-effector is constrained and
         the follower's is pulled towards its goal. The seeds: the nearest posture that ignores the
-        other arm, the start, then random postures; the best of the first two found is kept (the
-        nearest to the start, or for a yield the follower's nearest to its goal). None if none."""
+        other arm, the start, then random postures; of the postures found (the first two without a
+        leader) the one with the least joint travel is kept (squared; for a yield the largest joint's,
+        among those that bring the
+        follower within 2 cm of the best one's goal distance). None if none."""
         q_start = np.asarray(q_start, dtype=float)
         goals = np.asarray(goals, dtype=float)
         free_ik = self._ik(q_start, goals, q_start, leader, clearance=False, tol=tol)
         guesses = ([free_ik] if free_ik is not None else []) + [q_start]
-        best, found = None, 0
+        found = []  # (the follower's distance to its goal (0 without a leader), joint travel, q)
         for k in range(seeds):
             guess = guesses[k] if k < len(guesses) else rng.uniform(np.maximum(self.q_lower, -np.pi),
                                                                    np.minimum(self.q_upper, np.pi))
             q = self._ik(q_start, goals, guess, leader, clearance=True, tol=tol)
             if q is None or not self.free(q):
                 continue
-            cost = float(np.sum((q - q_start) ** 2))
-            if leader is not None:
-                cost = float(np.linalg.norm(self.ee_positions(q)[1 - leader] - goals[1 - leader]))
-            if best is None or cost < best[0]:
-                best = (cost, q)
-            found += 1
-            if found == 2:
+            miss = 0.0 if leader is None else float(np.linalg.norm(self.ee_positions(q)[1 - leader] - goals[1 - leader]))
+            travel = float(np.sum((q - q_start) ** 2)) if leader is None else float(np.abs(q - q_start).max())
+            found.append((miss, travel, q))
+            if leader is None and len(found) == 2:
                 break
-        return None if best is None else best[1]
+        if not found:
+            return None
+        # The shortest move (squared joint travel; for a yield the largest joint travel) among those
+        # within 2 cm of the follower's best.
+        best_miss = min(f[0] for f in found)
+        return min((f for f in found if f[0] <= best_miss + 0.02), key=lambda f: f[1])[2]
 
     # -- path -------------------------------------------------------------------------------------
     def path(self, q_start, q_goal, rng, max_iterations: int = 1500, step: float = 0.25):
@@ -188,12 +192,16 @@ class DualArmPlanner:
 
     def _rrt_connect(self, q_start, q_goal, rng, max_iterations, step, start_edge):
         lo, hi = np.maximum(self.q_lower, -np.pi), np.minimum(self.q_upper, np.pi)
+        nq = len(q_start)
         trees = ([q_start], [q_goal])
+        arrays = [np.empty((max_iterations * 4 + 2, nq)) for _ in range(2)]  # the nodes, for the nearest query
+        arrays[0][0], arrays[1][0] = q_start, q_goal
         parents = ([-1], [-1])
 
         def extend(t, q_target, connect):
             nodes = trees[t]
-            i = int(np.argmin([np.sum((n - q_target) ** 2) for n in nodes]))
+            X = arrays[t][:len(nodes)]
+            i = int(np.argmin(((X - q_target) ** 2).sum(axis=1)))
             while True:
                 q_near = nodes[i]
                 delta = q_target - q_near
@@ -202,6 +210,9 @@ class DualArmPlanner:
                 ok = start_edge(q_near, q_new) if (t == 0 and i == 0) else self.edge_free(q_near, q_new)
                 if not ok:
                     return None, False
+                if len(nodes) >= len(arrays[t]):
+                    return None, False
+                arrays[t][len(nodes)] = q_new
                 nodes.append(q_new)
                 parents[t].append(i)
                 i = len(nodes) - 1

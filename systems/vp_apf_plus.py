@@ -164,9 +164,11 @@ class VpApfPlusController(VpApfController):
                 # ends like a watchdog's (the plan for both goals is tried again).
                 conflict, yield_leader = proven, self._leader(q, goals)
         if q_goal is None:
-            for margin in margins:
+            # The follower keeps one plan_margin more from the leader's goal posture than the path
+            # needs, so that the leader's last centimetres are not fought by the repulsion.
+            for margin in (2.0 * P.plan_margin, P.plan_margin, 0.5 * P.plan_margin):
                 planner.set_margin(margin)
-                q_goal = planner.goal_configuration(q, goals, rng, leader=yield_leader, seeds=3)
+                q_goal = planner.goal_configuration(q, goals, rng, leader=yield_leader, seeds=4)
                 if q_goal is not None:
                     break
             yielding = 1 - yield_leader
@@ -175,6 +177,8 @@ class VpApfPlusController(VpApfController):
         targets = goals.copy()
         if yielding >= 0:
             targets[yielding] = self._ee_positions(q_goal)[yielding]
+        if yielding >= 0:
+            planner.set_margin(P.plan_margin)
         path = planner.path(q, q_goal, rng) if P.plan else None
         if path is None:
             return self._timed(np.array([q_goal]), targets, goals, yielding, conflict, "posture")
