@@ -34,6 +34,9 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         builder.Connect(station.query_output, law.GetInputPort("query_object"))
         station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder,
                                                        scenario.control_period)
+    if law.HasOutputPort("plan_status"):
+        station.loggers["plan_status"] = LogVectorOutput(law.GetOutputPort("plan_status"), builder,
+                                                         scenario.control_period)
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
     return law
 

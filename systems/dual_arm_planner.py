@@ -113,9 +113,12 @@ class DualArmPlanner:
             ik.AddMinimumDistanceLowerBoundConstraint(self.clearance + 0.002, self.clearance + 0.05)
         prog = ik.prog()
         prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
-        prog.SetInitialGuess(ik.q(), guess)
-        result = Solve(prog)
-        if not result.is_success():
+        for nudge in (0.0, 0.02):  # a singular guess (arms stretched) can stall SNOPT: nudge it once
+            prog.SetInitialGuess(ik.q(), guess + nudge * np.sin(np.arange(len(guess)) + 1.0))
+            result = Solve(prog)
+            if result.is_success():
+                break
+        else:
             return None
         return np.clip(result.GetSolution(ik.q()), self.q_lower, self.q_upper)
 
@@ -124,7 +127,7 @@ class DualArmPlanner:
         """A configuration near q_start with both end-effectors on `goals` and the arms d + margin
         apart; with `leader` (0 left, 1 right) only the leader's end-effector is constrained and
         the follower's is pulled towards its goal. The seeds: the nearest posture that ignores the
-        other arm, the start, then random postures; of the postures found (the first two without a
+        other arm (for a yield, first with the follower where it is), the start, then random postures; of the postures found (the first two without a
         leader) the one with the least joint travel is kept (squared; for a yield the largest joint's,
         among those that bring the
         follower within 2 cm of the best one's goal distance). None if none."""
@@ -132,6 +135,10 @@ class DualArmPlanner:
         goals = np.asarray(goals, dtype=float)
         free_ik = self._ik(q_start, goals, q_start, leader, clearance=False, tol=tol)
         guesses = ([free_ik] if free_ik is not None else []) + [q_start]
+        if leader is not None and free_ik is not None:  # the leader at its goal, the follower where it is
+            stay = q_start.copy()
+            stay[self.arms[leader].q_indices] = free_ik[self.arms[leader].q_indices]
+            guesses.insert(0, stay)
         found = []  # (the follower's distance to its goal (0 without a leader), joint travel, q)
         for k in range(seeds):
             guess = guesses[k] if k < len(guesses) else rng.uniform(np.maximum(self.q_lower, -np.pi),

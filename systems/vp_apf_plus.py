@@ -165,13 +165,18 @@ class VpApfPlusController(VpApfController):
                 conflict, yield_leader = proven, self._leader(q, goals)
         if q_goal is None:
             # The follower keeps one plan_margin more from the leader's goal posture than the path
-            # needs, so that the leader's last centimetres are not fought by the repulsion.
-            for margin in (2.0 * P.plan_margin, P.plan_margin, 0.5 * P.plan_margin):
-                planner.set_margin(margin)
-                q_goal = planner.goal_configuration(q, goals, rng, leader=yield_leader, seeds=4)
+            # needs, so that the leader's last centimetres are not fought by the repulsion. A leader
+            # that cannot reach its goal with the follower d away (its base is too near the other
+            # arm's) hands the lead to the other arm.
+            for leader in (yield_leader, 1 - yield_leader):
+                for margin in (2.0 * P.plan_margin, P.plan_margin, 0.5 * P.plan_margin):
+                    planner.set_margin(margin)
+                    q_goal = planner.goal_configuration(q, goals, rng, leader=leader, seeds=4)
+                    if q_goal is not None:
+                        break
                 if q_goal is not None:
+                    yielding = 1 - leader
                     break
-            yielding = 1 - yield_leader
         if q_goal is None:
             return self._direct_plan(q, goals)
         targets = goals.copy()

@@ -1,0 +1,186 @@
+"""vp_apf_plus at the systems level, one test per component: circulation senses, null-space repulsion,
+the watchdog and yield, the switches, conflicting goals, determinism."""
+
+import unittest
+
+import numpy as np
+
+from diagrams.scenario import load_scenario
+from diagrams.simulation import build_simulation
+from systems.apf_common import TELEMETRY, damped_pinv_apply
+from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING, VpApfPlusController
+
+T = {name: i for i, name in enumerate(TELEMETRY)}
+
+
+def crossing(duration=10.0, **params):
+    sc = load_scenario("crossing")
+    sc.method, sc.duration = "vp_apf_plus", duration
+    for k, v in params.items():
+        setattr(sc.vp_apf_plus, k, v)
+    return sc
+
+
+def update(sim, q):
+    """One discrete update of the law at plant positions q, applied to its context; returns the
+    law's context."""
+    root = sim.simulator.get_mutable_context()
+    plant = sim.station.plant
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q)
+    law = sim.controller
+    ctx = law.GetMyMutableContextFromRoot(root)
+    values = law.EvalUniquePeriodicDiscreteUpdate(ctx)
+    ctx.SetDiscreteState(values)
+    return ctx
+
+
+class TestCirculation(unittest.TestCase):
+    def test_senses_are_mirror_images_and_held_while_in_range(self):
+        sc = crossing(circulation=0.5, plan=False, goal_posture=False)
+        sc.safety_distance = 0.2  # the start pose is then inside d + p1: pairs repel at once
+        sim = build_simulation(sc)
+        sim.simulator.Initialize()
+        law = sim.controller
+        q = sim.station.q0.copy()
+        rng = np.random.default_rng(3)
+        axes_seen = None
+        for k in range(5):
+            ctx = update(sim, q + 0.004 * k * rng.normal(size=q.shape))
+            tel = ctx.get_discrete_state(law._telemetry_index).get_value()
+            self.assertGreater(tel[T["num_pairs"]], 0)
+            v_l = tel[[T[f"v_rep_left_{c}"] for c in "xyz"]]
+            v_r = tel[[T[f"v_rep_right_{c}"] for c in "xyz"]]
+            p_l = tel[[T[f"p_left_m_{c}"] for c in "xyz"]]
+            p_r = tel[[T[f"p_right_m_{c}"] for c in "xyz"]]
+            n = (p_l - p_r) / np.linalg.norm(p_l - p_r)
+            t_l, t_r = v_l - (v_l @ n) * n, v_r - (v_r @ n) * n
+            self.assertGreater(np.linalg.norm(t_l), 1e-6)
+            # Mirror images: the two tangential speeds point in opposite directions.
+            cos = t_l @ t_r / (np.linalg.norm(t_l) * np.linalg.norm(t_r))
+            self.assertAlmostEqual(cos, -1.0, delta=1e-9)
+            axes = ctx.get_discrete_state(law._mem_index).get_value()[MEMORY:].copy()
+            self.assertTrue(axes.any())
+            if axes_seen is not None:
+                kept = (axes_seen != 0) & (axes != 0)
+                np.testing.assert_allclose(axes[kept], axes_seen[kept], atol=1e-12)  # no flip
+                self.assertTrue(kept.any())
+            axes_seen = axes
+
+    def test_axis_is_perpendicular_to_the_normal(self):
+        n = np.array([0.0, 1.0, 0.0])
+        a = VpApfPlusController._circulation_axis(n, np.array([0.3, 0.2, 0.0]))
+        self.assertAlmostEqual(a @ n, 0.0, delta=1e-12)
+        self.assertAlmostEqual(np.linalg.norm(a), 1.0, delta=1e-12)
+        # Head-on (relative motion along n̂): still a valid axis.
+        a = VpApfPlusController._circulation_axis(n, np.array([0.0, -0.5, 0.0]))
+        self.assertAlmostEqual(a @ n, 0.0, delta=1e-12)
+
+
+class TestNullSpace(unittest.TestCase):
+    def test_null_space_terms_leave_the_end_effector_velocity_unchanged(self):
+        sim = build_simulation(crossing())
+        law, plant = sim.controller, sim.station.plant
+        ctx = plant.CreateDefaultContext()
+        rng = np.random.default_rng(0)
+        from systems.apf_common import _KV
+        W = plant.world_frame()
+        for _ in range(10):
+            q = rng.uniform(-2.0, 2.0, size=12)
+            plant.SetPositions(ctx, q)
+            J_E = np.array([plant.CalcJacobianSpatialVelocity(ctx, _KV, a.ee_frame, np.zeros(3), W, W)
+                            for a in sim.station.arms])
+            N = law._null_space(J_E)
+            link3 = plant.GetBodyByName("link3", sim.station.arms[0].instance).body_frame()
+            J_m = plant.CalcJacobianTranslationalVelocity(ctx, _KV, link3, [0.1, 0.02, 0.0], W, W)
+            v = rng.normal(size=3)
+            qd = damped_pinv_apply(J_m @ N, v, 0.05)  # a repulsion at the elbow, in the null space
+            posture = N @ rng.normal(size=12)
+            for k in range(2):
+                self.assertLess(np.abs(J_E[k, 3:] @ qd).max(), 1e-9)
+                self.assertLess(np.abs(J_E[k, 3:] @ posture).max(), 1e-9)
+            # ... and it still moves the elbow along the repulsion.
+            self.assertGreater((J_m @ qd) @ v, 0.0)
+
+
+class TestWatchdog(unittest.TestCase):
+    def test_fires_in_a_constructed_deadlock_and_releases(self):
+        # Goals swapped head-on and no plan, posture or circulation: VP-APF's attraction pushes the
+        # arms straight at each other. The watchdog must fire, make one arm yield, and end the yield.
+        sc = crossing(plan=False, goal_posture=False, circulation=0.0, watchdog_time=0.3, yield_time=2.0)
+        sc.goal_left = [0.55, -0.05, -0.2]
+        sc.goal_right = [0.55, 0.05, -0.2]
+        sim = build_simulation(sc)
+        metrics = sim.run()
+        status = sim.logs()["plan_status"].data()
+        self.assertGreaterEqual(metrics["replans"], 1)
+        self.assertIsNotNone(metrics["yielded"])
+        yielding = status[YIELDING]
+        self.assertTrue((yielding >= 0).any())
+        self.assertFalse(metrics["collided"])
+
+    def test_releases_after_a_yield(self):
+        sc = crossing(duration=6.0, watchdog_time=0.3, yield_time=1.0)
+        sc.safety_distance = 0.2  # the start (0.27 m) is then within d + p1: the arms count as close
+        sim = build_simulation(sc)
+        sim.simulator.Initialize()
+        law = sim.controller
+        root = sim.simulator.get_mutable_context()
+        ctx = law.GetMyMutableContextFromRoot(root)
+        # Force a watchdog alarm with the arms close: the next supervisory update starts a yield.
+        mem = ctx.get_mutable_discrete_state(law._mem_index).get_mutable_value()
+        from systems.vp_apf_plus import FLAG
+        mem[FLAG], mem[CLOSE] = 1.0, 1.0
+        sim.simulator.AdvanceTo(0.15)
+        state = ctx.get_discrete_state(law._mem_index).get_value()
+        self.assertGreaterEqual(state[YIELDING], 0)
+        self.assertEqual(state[REPLANS], 1)
+        sim.simulator.AdvanceTo(6.0)
+        state = ctx.get_discrete_state(law._mem_index).get_value()
+        self.assertEqual(state[YIELDING], -1)  # the yield ended and both arms replanned to their goals
+        self.assertGreaterEqual(state[YIELDED], 0)
+
+
+class TestSwitches(unittest.TestCase):
+    def test_each_switch_changes_the_run(self):
+        def desired(**params):
+            sim = build_simulation(crossing(duration=1.5, **params))
+            sim.run()
+            return sim.logs()["desired"].data()
+        full = desired()
+        for params in ({"plan": False}, {"goal_posture": False}, {"null_space": False}, {"circulation": 0.5},
+                       {"watchdog": False, "plan": False, "goal_posture": False}):
+            with self.subTest(**params):
+                self.assertGreater(np.abs(desired(**params) - full).max(), 1e-3)
+
+
+class TestRuns(unittest.TestCase):
+    def test_crossing_reaches_both_and_paper_keeps_d(self):
+        m = build_simulation(crossing()).run()
+        self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
+        self.assertFalse(m["safety_violated"])
+        sc = load_scenario("paper")
+        sc.method = "vp_apf_plus"
+        m = build_simulation(sc).run()
+        self.assertFalse(m["safety_violated"])
+        # Table 2's goals conflict at d = 0.4 m: one arm yields, the other reaches its goal.
+        self.assertIsNotNone(m["yielded"])
+        self.assertTrue(m["reached"]["left"] or m["reached"]["right"])
+
+    def test_leader_can_be_named(self):
+        # Goals 4 cm apart in front of the robot: provably conflicting at d = 0.1, either arm can lead.
+        for leader, follower in (("left", "right"), ("right", "left")):
+            sc = crossing(duration=0.1, leader=leader)
+            sc.goal_left, sc.goal_right = [0.55, 0.02, -0.2], [0.55, -0.02, -0.2]
+            self.assertEqual(build_simulation(sc).run()["yielded"], follower)
+
+    def test_same_seed_same_run(self):
+        a = build_simulation(crossing(duration=2.0)).run()
+        b = build_simulation(crossing(duration=2.0)).run()
+        for m in (a, b):
+            m.pop("wall_time_s")
+            m.pop("controller_step_us")
+        self.assertEqual(a, b)
+
+
+if __name__ == "__main__":
+    unittest.main()
