@@ -132,8 +132,15 @@ LEADERS = ("auto", "left", "right")
 
 @dataclass
 class VpApfPlusParams(VpApfParams):
-    """`vp_apf_plus`: our law on top of VP-APF (every VpApfParams field keeps its meaning). Each
+    """
+    `vp_apf_plus`: our law on top of VP-APF (every VpApfParams field keeps its meaning). Each
     component has a switch, so that its contribution can be measured (README, ablation table).
+
+    Two defaults differ from VP-APF's: n = 3, Algorithm 2's lf0³ and lf0², and η = (1/600)/p0 =
+    1/30, the same repulsion as VP-APF's where the goal distance is capped (g = p0). With n = 3 both
+    repulsion terms vanish faster than the attraction ζ e as e → 0 (as g³ and g²), so a goal inside
+    the influence distance is a stable equilibrium; with n = 2 v_rep2 = η a² e matches ζ e once
+    a > √(ζ/η) = 60 /m, i.e. ρ < 14 mm, and the arm stops short of its goal.
 
     Args:
         goal_posture: pull each arm, in the null space of its end-effector task, towards a goal
@@ -169,8 +176,13 @@ class VpApfPlusParams(VpApfParams):
         critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
         limit_band: [rad], limit_gain: [1/s], the joint-limit term (null_space).
         watchdog_speed: [rad/s], watchdog_time, yield_time: [s].
+        damper_rate: γ [1/s], the velocity damper: for every repelling pair the commanded q̇ may
+            close the pair's distance at most at γ ρ (ḋ ≥ −γ ρ, the form of NEO, mink and pink's
+            barrier), enforced last by projecting q̇; 0 switches it off.
     """
 
+    eta: float = 1.0 / 30.0
+    n: float = 3.0
     goal_posture: bool = True
     plan: bool = True
     null_space: bool = True
@@ -189,6 +201,7 @@ class VpApfPlusParams(VpApfParams):
     watchdog_speed: float = 0.05
     watchdog_time: float = 0.5
     yield_time: float = 3.0
+    damper_rate: float = 5.0
 
     def validate(self, prefix: str = "vp_apf_plus") -> None:
         super().validate(prefix)
@@ -198,6 +211,6 @@ class VpApfPlusParams(VpApfParams):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, got {getattr(self, name)!r}")
         _check(self, prefix, nonneg=("circulation", "plan_margin", "posture_gain", "critical_clearance",
-                                     "limit_band", "limit_gain", "watchdog_speed"),
+                                     "limit_band", "limit_gain", "watchdog_speed", "damper_rate"),
                positive=("path_speed", "path_joint_speed", "path_acceleration", "track_error", "watchdog_time",
                          "yield_time"))

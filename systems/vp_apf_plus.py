@@ -168,23 +168,40 @@ class VpApfPlusController(VpApfController):
             # needs, so that the leader's last centimetres are not fought by the repulsion. A leader
             # that cannot reach its goal with the follower d away (its base is too near the other
             # arm's) hands the lead to the other arm.
+            # A yield posture the path cannot reach hands the lead over too (the first posture found
+            # is kept if neither leader has a path).
+            first = None
             for leader in (yield_leader, 1 - yield_leader):
                 for margin in (2.0 * P.plan_margin, P.plan_margin, 0.5 * P.plan_margin):
                     planner.set_margin(margin)
                     q_goal = planner.goal_configuration(q, goals, rng, leader=leader, seeds=4)
                     if q_goal is not None:
                         break
-                if q_goal is not None:
-                    yielding = 1 - leader
+                if q_goal is None:
+                    continue
+                if first is None:
+                    first = (q_goal, leader)
+                if not P.plan:
                     break
+                planner.set_margin(P.plan_margin)
+                path = planner.path(q, q_goal, rng)
+                if path is not None:
+                    return self._planned(path, q, q_goal, goals, 1 - leader, conflict)
+            if first is None:
+                return self._direct_plan(q, goals)
+            q_goal, leader = first
+            yielding = 1 - leader
         if q_goal is None:
             return self._direct_plan(q, goals)
-        targets = goals.copy()
-        if yielding >= 0:
-            targets[yielding] = self._ee_positions(q_goal)[yielding]
         if yielding >= 0:
             planner.set_margin(P.plan_margin)
         path = planner.path(q, q_goal, rng) if P.plan else None
+        return self._planned(path, q, q_goal, goals, yielding, conflict)
+
+    def _planned(self, path, q, q_goal, goals, yielding, conflict) -> Plan:
+        targets = goals.copy()
+        if yielding >= 0:
+            targets[yielding] = self._ee_positions(q_goal)[yielding]
         if path is None:
             return self._timed(np.array([q_goal]), targets, goals, yielding, conflict, "posture")
         kind = "rrt" if len(path) > 3 else ("straight" if len(path) == 2 else "arm_by_arm")
@@ -350,7 +367,9 @@ class VpApfPlusController(VpApfController):
         # Watchdog (undisturbed command), then Algorithm 1's disturbance as in VP-APF.
         c_l, c_r = self._cols
         slow = max(np.linalg.norm(qd[c_l]), np.linalg.norm(qd[c_r])) < P.watchdog_speed
-        away = en.max() >= self._tol
+        # Away from the targets; on conflicting goals only the leader's counts (the follower stops
+        # where d allows, which is the end of the task, not a deadlock).
+        away = (en[1 - plan.yielding] if plan.conflict and plan.yielding >= 0 else en.max()) >= self._tol
         close = m > 0 and d_min - self._d < self._p1
         mem[TIMER] = mem_old[TIMER] + dt if (slow and away) else 0.0
         mem[CLOSE] = float(close)
@@ -360,6 +379,8 @@ class VpApfPlusController(VpApfController):
             qk, mode = self._finish(k, qd[c], en[k], m > 0, context)
             qd[c] = qk
             modes.append(mode)
+        if m and P.damper_rate > 0.0:
+            qd = self._damp(qd, Jw, n_l, dist, m)
         self._command(discrete_state, qd)
 
         tel = [d_min, d_min - self._d]
@@ -371,6 +392,21 @@ class VpApfPlusController(VpApfController):
         tel += [modes[0], modes[1], en[0], en[1], m]
         discrete_state.get_mutable_value(self._telemetry_index)[:] = tel
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+
+    def _damp(self, qd, Jw, n_l, dist, m, passes: int = 3):
+        """The velocity damper: for each repelling pair, ḋ = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ, with
+        ρ = max(d_i − d, 0); a violated row is met by the least-norm change of q̇ along its
+        gradient, over a few passes (the rows are few and nearly independent)."""
+        G = np.einsum("jk,jkn->jn", n_l, Jw[2:2 + m] - Jw[2 + m:2 + 2 * m])  # ∂d_i/∂q, (m, nv)
+        bound = -self._P.damper_rate * np.maximum(np.asarray(dist) - self._d, 0.0)
+        for _ in range(passes):
+            rate = G @ qd
+            worst = int(np.argmin(rate - bound))
+            if rate[worst] >= bound[worst] - 1e-12:
+                break
+            g = G[worst]
+            qd = qd + g * ((bound[worst] - rate[worst]) / max(g @ g, 1e-12))
+        return qd
 
     @staticmethod
     def _circulation_axis(n_hat, v_rel) -> np.ndarray:
