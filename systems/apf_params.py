@@ -167,7 +167,8 @@ class VpApfPlusParams(VpApfParams):
             conflict (at the start, for goals that cannot be held together) or deadlock.
         plan_margin: [m], clearance above d that the goal posture and the path keep.
         posture_gain: [1/s].
-        path_speed: [m/s], the path's largest end-effector speed; path_joint_speed: [rad/s], its
+        path_speed: [m/s], the path's largest end-effector speed, path_speed_far where the arms are
+            farther apart than d + p1 along the path; path_joint_speed: [rad/s], its
             largest joint speed (below the joint limits, so that tracking has room);
             path_acceleration: [rad/s²], the reference's largest joint acceleration (it starts and
             stops without a velocity step).
@@ -192,6 +193,7 @@ class VpApfPlusParams(VpApfParams):
     plan_margin: float = 0.02
     posture_gain: float = 2.0
     path_speed: float = 0.5
+    path_speed_far: float = 1.0
     path_joint_speed: float = 1.8
     path_acceleration: float = 6.0
     track_error: float = 0.3
@@ -212,5 +214,5 @@ class VpApfPlusParams(VpApfParams):
                 raise ValueError(f"{prefix}.{name} must be true or false, got {getattr(self, name)!r}")
         _check(self, prefix, nonneg=("circulation", "plan_margin", "posture_gain", "critical_clearance",
                                      "limit_band", "limit_gain", "watchdog_speed", "damper_rate"),
-               positive=("path_speed", "path_joint_speed", "path_acceleration", "track_error", "watchdog_time",
+               positive=("path_speed", "path_speed_far", "path_joint_speed", "path_acceleration", "track_error", "watchdog_time",
                          "yield_time"))

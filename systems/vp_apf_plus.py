@@ -26,7 +26,8 @@ For arm k with end-effector E, in every control period:
               follower yields (the plan is remade to the posture nearest its goal that keeps
               d + plan_margin) for at most yield_time, then both replan to their own goals from where
               they are; if they are not (an arm stuck in a bad posture), both replan at once.
-  Algorithm 1 VP-APF's random disturbance, as in `vp_apf`.
+  Algorithm 1 VP-APF's random disturbance, as in `vp_apf`, once the path is done.
+  damper      last, q̇ is projected so that no repelling pair closes faster than γ ρ (ḋ ≥ −γ ρ).
 
 Conflicting goals (no posture holds both d + plan_margin apart) are planned as a yield from the
 start: the leader (`leader`: auto = the arm nearer its goal) reaches, the follower stops at the
@@ -45,7 +46,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector
 
-from systems.apf_common import _KV
+from systems.apf_common import _KV, ApfLawBase
 from systems.apf_params import VpApfPlusParams
 from systems.vp_apf import VpApfController
 
@@ -126,7 +127,14 @@ class VpApfPlusController(VpApfController):
         E = np.array([self._ee_positions(q) for q in W])
         dq = np.abs(np.diff(W, axis=0)).max(axis=1) if len(W) > 1 else np.zeros(0)
         dx = np.linalg.norm(np.diff(E, axis=0), axis=2).max(axis=1) if len(W) > 1 else np.zeros(0)
-        T = np.maximum(np.maximum(dq / P.path_joint_speed, dx / P.path_speed), 1e-6)
+        # The end-effector speed: path_speed near the other arm, path_speed_far where both ends of a
+        # segment are beyond the influence distance (SceneGraph's distance at each waypoint).
+        if len(W) > 1 and self._planner is not None:
+            far = np.array([self._planner.distance(q) > self._d + self._p1 for q in W])
+            v_ee = np.where(far[:-1] & far[1:], P.path_speed_far, P.path_speed)
+        else:
+            v_ee = P.path_speed
+        T = np.maximum(np.maximum(dq / P.path_joint_speed, dx / v_ee), 1e-6)
         D = np.r_[np.cumsum(dq[::-1])[::-1], 0.0]  # remaining largest-joint distance at each waypoint
         return Plan(W, E, T, D, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
                     conflict, kind)
@@ -375,8 +383,11 @@ class VpApfPlusController(VpApfController):
         mem[CLOSE] = float(close)
         mem[FLAG] = 1.0 if (P.watchdog and mem[TIMER] >= P.watchdog_time) else mem_old[FLAG]
         modes = []
+        # Algorithm 1's disturbance only once the path is done: an arm that waits for its turn on
+        # the path is slow on purpose.
+        finish = super()._finish if qd_ff is None else ApfLawBase._finish.__get__(self)
         for k, c in enumerate(self._cols):
-            qk, mode = self._finish(k, qd[c], en[k], m > 0, context)
+            qk, mode = finish(k, qd[c], en[k], m > 0, context)
             qd[c] = qk
             modes.append(mode)
         if m and P.damper_rate > 0.0:
