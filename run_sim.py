@@ -4,15 +4,16 @@ Usage:
   python run_sim.py [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
                     [--json PATH] [--plots DIR] [--meshcat] [--record PATH.html]
   python run_sim.py [SCENARIO] --compare [--plots DIR] [--json PATH]
-  python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--json PATH] [--plots DIR]
+  python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--set BLOCK.FIELD=VALUE]
+                          [--json PATH] [--plots DIR]
   python run_sim.py perf [--repeat R] [--json PATH]
   python run_sim.py --list
 
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
 the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
 browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. The metrics are
-printed and, with --json, written to a file. --compare runs hold, quintic, t_apf, vp_apf and
-diffik_qp on the scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and
+printed and, with --json, written to a file. --compare runs hold, quintic, t_apf, vp_apf,
+vp_apf_plus and diffik_qp on the scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and
 14 into --plots (default out/). `bench` is the randomized safety benchmark, `perf` the speed one.
 
 Exit codes: 0 success, 2 bad input (one line on stderr naming the problem).
@@ -155,6 +156,8 @@ def _bench_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
     p.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS))
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    p.add_argument("--set", action="append", metavar="BLOCK.FIELD=VALUE", default=[],
+                   help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
     p.add_argument("--json", type=Path)
     p.add_argument("--plots", type=Path)
     return p
@@ -165,7 +168,13 @@ def run_bench_cli(argv) -> int:
     args = _bench_parser().parse_args(argv)
     if args.n < 1 or args.workers < 1 or not args.duration > 0:
         raise ScenarioError("--n and --workers must be at least 1 and --duration positive")
-    result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration)
+    try:
+        settings = bench.parse_settings(args.set)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings)
+    if settings:
+        print("settings: " + " ".join(result["settings"]))
     print(bench.markdown(result))
     if args.json:
         _write_json(args.json, result)

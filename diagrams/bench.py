@@ -161,14 +161,60 @@ def _record(sim, metrics: dict, task: dict) -> dict:
 _SAMPLER = None
 
 
+PARAMETER_BLOCKS = ("vp_apf", "vp_apf_plus", "t_apf", "diffik_qp")
+
+
+def parse_settings(items) -> tuple:
+    """`BLOCK.FIELD=VALUE` strings (e.g. `vp_apf_plus.plan=false`) as ((block, field, value), ...), each
+    value of its field's type; raises ValueError naming a block, field or value that does not exist."""
+    import dataclasses
+    out = []
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        block, dot, name = key.partition(".")
+        if not sep or not dot:
+            raise ValueError(f"--set {item!r}: expected BLOCK.FIELD=VALUE")
+        if block not in PARAMETER_BLOCKS:
+            raise ValueError(f"--set {item!r}: no parameter block {block!r} (one of {', '.join(PARAMETER_BLOCKS)})")
+        params = getattr(Scenario(), block)
+        names = [f.name for f in dataclasses.fields(params)]
+        if name not in names:
+            raise ValueError(f"--set {item!r}: {block} has no field {name!r}")
+        current = getattr(params, name)
+        try:
+            if isinstance(current, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError
+                value = text.lower() == "true"
+            elif isinstance(current, float):
+                value = float(text)
+            else:
+                value = type(current)(text)
+        except ValueError:
+            raise ValueError(f"--set {item!r}: {text!r} is not a {type(current).__name__}") from None
+        setattr(params, name, value)
+        try:
+            params.validate(prefix=block)
+        except ValueError as e:
+            raise ValueError(f"--set {item!r}: {e}") from None
+        out.append((block, name, value))
+    return tuple(out)
+
+
+def apply_settings(scenario: Scenario, settings) -> Scenario:
+    for block, name, value in settings:
+        setattr(getattr(scenario, block), name, value)
+    return scenario
+
+
 def run_task(job) -> list[dict]:
     """Worker: build the task (family, index) and run every method on it."""
     global _SAMPLER
     import logging
     from diagrams.simulation import build_simulation
     logging.getLogger("drake").setLevel(logging.WARNING)  # the collision checker's INFO line per run
-    seed, family, index, methods, duration = job
-    base = Scenario(duration=duration)
+    seed, family, index, methods, duration, settings = job
+    base = apply_settings(Scenario(duration=duration), settings)
     if _SAMPLER is None:
         _SAMPLER = _Sampler(base)
     task = make_task(_SAMPLER, seed, family, index)
@@ -217,8 +263,8 @@ def summarize(records: list[dict], methods) -> dict:
     return out
 
 
-def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True) -> dict:
-    jobs = [(seed, fam, i, tuple(methods), duration) for fam in FAMILIES for i in range(n)]
+def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=()) -> dict:
+    jobs = [(seed, fam, i, tuple(methods), duration, tuple(settings)) for fam in FAMILIES for i in range(n)]
     results = []
     if workers <= 1:
         it = map(run_task, jobs)
@@ -241,6 +287,7 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
     if progress:
         sys.stderr.write("\n")
     return {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
+            "settings": [f"{b}.{k}={v}" for b, k, v in settings],
             "methods": summarize(results, methods), "tasks": results}
 
 

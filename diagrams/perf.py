@@ -4,7 +4,8 @@ warm-up, repeated; medians with their spread, and the ratios the project's speed
   1. VP-APF controller update: median ≤ 100 µs, p99 ≤ 500 µs (time inside the update callback);
   2. closed loop vs plant alone: wall(vp_apf) ≤ 1.5 × wall(hold);
   3. VP-APF step ≤ 0.5 × diffik_qp step;
-  4. T-APF step no slower than VP-APF's.
+  4. T-APF step no slower than VP-APF's;
+  5. vp_apf_plus's step ≤ 1.5 × VP-APF's (its components cost at most half of the law again).
 
 Two VP-APF variants are timed alongside: every pair inside p1 repelling (`pair_band: .inf`) and the
 numpy distance backend (`distance_backend: numpy`). And one baseline: `replay[vp_apf]`, the station
@@ -32,7 +33,7 @@ from diagrams.scenario import load_scenario
 from systems.apf_common import _KV
 from systems.vp_apf import VpApfController
 
-PERF_METHODS = ("hold", "vp_apf", "t_apf", "diffik_qp")
+PERF_METHODS = ("hold", "vp_apf", "t_apf", "vp_apf_plus", "diffik_qp")
 # VP-APF variants timed alongside (not targets): every pair repels, and the numpy distance backend.
 VARIANTS = {"vp_apf[pair_band=.inf]": ("vp_apf", "pair_band", math.inf),
             "vp_apf[distance_backend=numpy]": ("vp_apf", "distance_backend", "numpy")}
@@ -163,6 +164,8 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
                                        "target": "<= 0.5"},
         "step_t_apf_over_vp_apf": {"value": round(ta["step_median_us"]["median"] / vp["step_median_us"]["median"], 3),
                                    "target": "<= 1.0"},
+        "step_vp_apf_plus_over_vp_apf": {"value": round(M["vp_apf_plus"]["step_median_us"]["median"]
+                                                        / vp["step_median_us"]["median"], 3), "target": "<= 1.5"},
     }
     for t in out["targets"].values():
         op, bound = t["target"].split()

@@ -100,13 +100,14 @@ def plot_compare(traces: dict, out_dir, scenario_name: str) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []
-    figs = {"vp_apf": "(cf. Figure 9)", "t_apf": "(cf. Figure 10)", "quintic": "(cf. Figure 7)"}
+    figs = {"vp_apf": "(cf. Figure 9)", "t_apf": "(cf. Figure 10)", "quintic": "(cf. Figure 7)",
+            "vp_apf_plus": "(ours)"}
     for m, fig in figs.items():
         if m in traces:
             files.append(plot_joint_angles(traces[m], out_dir / f"{scenario_name}_joint_angles_{m}.png", fig))
     files.append(plot_distance([tr for k, tr in traces.items() if k != "hold"],
                                out_dir / f"{scenario_name}_distance.png"))
-    for m in ("vp_apf", "t_apf"):
+    for m in ("vp_apf", "t_apf", "vp_apf_plus"):
         if m in traces:
             files.append(plot_velocity_torque(traces[m], out_dir / f"{scenario_name}_velocity_torque_{m}.png"))
     return files

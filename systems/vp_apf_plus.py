@@ -262,12 +262,19 @@ class VpApfPlusController(VpApfController):
     # -- the update -------------------------------------------------------------------------------
     def _null_space(self, J_E) -> np.ndarray:
         """(nv, nv) block-diagonal projector onto the null space of both end-effectors' position tasks."""
-        N = np.zeros((self._nv, self._nv))
-        for k, c in enumerate(self._cols):
-            Jk = J_E[k, 3:, c]
-            _, sv, Vt = np.linalg.svd(Jk)
+        N = np.eye(self._nv)
+        # N = I − Jᵀ (J Jᵀ)⁻¹ J per arm (J has all nv columns, the other arm's zero), from one
+        # batched 3×3 solve; where J J ᵀ is near singular (a stretched arm), from J's SVD instead.
+        J = J_E[:, 3:]
+        JJt = J @ J.transpose(0, 2, 1)
+        scale = np.einsum("kii->k", JJt)
+        if np.all(np.linalg.det(JJt) > 1e-9 * scale ** 3):
+            N -= np.einsum("kin,kim->nm", J, np.linalg.solve(JJt, J))
+            return N
+        for k in range(len(self._cols)):
+            _, sv, Vt = np.linalg.svd(J[k])
             V = Vt[:int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))]
-            N[c, c] = np.eye(Jk.shape[1]) - V.T @ V
+            N -= V.T @ V
         return N
 
     def _limits(self, q) -> np.ndarray:

@@ -14,7 +14,8 @@ from diagrams import bench
 from diagrams.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-METRICS = {"n", "collision_rate", "safety_violation_rate", "reach_rate", "deadlock_rate", "min_distance_m",
+METRICS = {"n", "collision_rate", "safety_violation_rate", "reach_rate", "one_reached_rate", "settled_rate",
+           "deadlock_rate", "min_distance_m",
            "time_to_goal_s", "path_length_m", "chatter", "qp_failure_steps", "controller_step_us"}
 
 
@@ -54,6 +55,27 @@ class TestTaskGenerator(unittest.TestCase):
         a = bench.make_task(self.sampler, 3, "crossing", 1)
         b = bench.make_task(bench._Sampler(Scenario()), 3, "crossing", 1)
         self.assertEqual(a, b)
+
+
+class TestSettings(unittest.TestCase):
+    def test_settings_are_typed_and_checked(self):
+        s = bench.parse_settings(["vp_apf_plus.plan=false", "vp_apf_plus.circulation=0.5", "vp_apf_plus.leader=left"])
+        self.assertEqual(s, (("vp_apf_plus", "plan", False), ("vp_apf_plus", "circulation", 0.5),
+                             ("vp_apf_plus", "leader", "left")))
+        sc = bench.apply_settings(Scenario(), s)
+        self.assertFalse(sc.vp_apf_plus.plan)
+        self.assertTrue(Scenario().vp_apf_plus.plan)  # the defaults are not touched
+        for bad in ("vp_apf_plus.nope=1", "nope.plan=1", "vp_apf_plus.plan=maybe", "vp_apf_plus.zeta=-1",
+                    "vp_apf_plus.zeta", "zeta=1"):
+            with self.subTest(bad), self.assertRaises(ValueError):
+                bench.parse_settings([bad])
+
+    def test_bad_setting_is_a_one_line_error(self):
+        r = subprocess.run([sys.executable, str(ROOT / "run_sim.py"), "bench", "--set", "vp_apf_plus.nope=1"],
+                           capture_output=True, text=True, cwd=ROOT, timeout=120)
+        self.assertEqual(r.returncode, 2)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+        self.assertIn("nope", r.stderr)
 
 
 class TestBenchRun(unittest.TestCase):

@@ -10,7 +10,8 @@ class TestPerf(unittest.TestCase):
         r = perf.run_perf(repeat=1, progress=False)
         self.assertEqual(set(r["methods"]), set(perf.RUNS))
         self.assertEqual(set(r["targets"]), {"vp_apf_step_median_us", "vp_apf_step_p99_us", "wall_vp_apf_over_hold",
-                                             "step_vp_apf_over_diffik_qp", "step_t_apf_over_vp_apf"})
+                                             "step_vp_apf_over_diffik_qp", "step_t_apf_over_vp_apf",
+                                             "step_vp_apf_plus_over_vp_apf"})
         for t in r["targets"].values():
             self.assertGreater(t["value"], 0.0)
             self.assertIsInstance(t["met"], bool)
