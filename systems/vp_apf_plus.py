@@ -57,6 +57,18 @@ SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
 
 
+def _inverse_3x3(A):
+    """A⁻¹ of a symmetric 3×3 matrix by its adjugate (on floats: cheaper than numpy's solve for one
+    3×3 system), or None where A is near singular (det ≤ 1e-9 · trace³)."""
+    (a, b, c), (_, d, e), (_, _, f) = A.tolist()
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if not det > 1e-9 * (a + d + f) ** 3:
+        return None
+    return np.array(((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))) / det
+
+
 @dataclass(frozen=True)
 class Plan:
     """A plan (immutable; replaced, never edited): dense waypoints W (K, nq), end-effector positions
@@ -90,6 +102,7 @@ class VpApfPlusController(VpApfController):
         self._planner = planner
         self._q0 = np.asarray(q0, dtype=float)
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
+        self._blocks = [(c, c) if isinstance(c, slice) else np.ix_(c, c) for c in self._cols]
         n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
                          for a in arms for b in a.body_indices)
         self._n_rows = n_rows
@@ -261,20 +274,20 @@ class VpApfPlusController(VpApfController):
 
     # -- the update -------------------------------------------------------------------------------
     def _null_space(self, J_E) -> np.ndarray:
-        """(nv, nv) block-diagonal projector onto the null space of both end-effectors' position tasks."""
+        """(nv, nv) block-diagonal projector onto the null space of both end-effectors' position tasks:
+        N_k = I − J_kᵀ (J_k J_kᵀ)⁻¹ J_k on arm k's joints (the exact pseudo-inverse); where J_k J_kᵀ is
+        near singular (a stretched arm), from J_k's SVD instead."""
         N = np.eye(self._nv)
-        # N = I − Jᵀ (J Jᵀ)⁻¹ J per arm (J has all nv columns, the other arm's zero), from one
-        # batched 3×3 solve; where J J ᵀ is near singular (a stretched arm), from J's SVD instead.
-        J = J_E[:, 3:]
-        JJt = J @ J.transpose(0, 2, 1)
-        scale = np.einsum("kii->k", JJt)
-        if np.all(np.linalg.det(JJt) > 1e-9 * scale ** 3):
-            N -= np.einsum("kin,kim->nm", J, np.linalg.solve(JJt, J))
-            return N
-        for k in range(len(self._cols)):
-            _, sv, Vt = np.linalg.svd(J[k])
-            V = Vt[:int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))]
-            N -= V.T @ V
+        for k, c in enumerate(self._cols):
+            J = J_E[k, 3:, c]
+            inv = _inverse_3x3(J @ J.T)
+            if inv is not None:
+                block = J.T @ (inv @ J)
+            else:
+                _, sv, Vt = np.linalg.svd(J)
+                V = Vt[:int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))]
+                block = V.T @ V
+            N[self._blocks[k]] -= block
         return N
 
     def _limits(self, q) -> np.ndarray:
@@ -329,8 +342,9 @@ class VpApfPlusController(VpApfController):
         p_E = np.concatenate((plant.CalcPointsPositions(ctx, ee_l, z3, W),
                               plant.CalcPointsPositions(ctx, ee_r, z3, W)), axis=1).T
         e = p_ref - p_E
-        en_ref = np.linalg.norm(e, axis=1)
-        en = np.linalg.norm(plan.targets - p_E, axis=1)  # to the final targets: Eq 15's goal distance
+        en_ref = np.sqrt((e * e).sum(axis=1))
+        g = plan.targets - p_E
+        en = np.sqrt((g * g).sum(axis=1))  # to the final targets: Eq 15's goal distance
         V_att = e * np.array([[self._attraction_gain(en_ref[0])], [self._attraction_gain(en_ref[1])]])
 
         d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_scene_graph(query)
@@ -343,45 +357,37 @@ class VpApfPlusController(VpApfController):
         posture = (P.posture_gain * (q_ref - q) if use_posture else np.zeros(self._nv)) + self._limits(q)
         qd += posture if N is None else N @ posture
 
-        # Cartesian rows: the two attractions, then the repulsions (+ circulation) at the witnesses.
-        J_rows, V_rows = [J_E[0, 3:], J_E[1, 3:]], [V_att[0], V_att[1]]
+        # Cartesian rows: the two attractions, then the repulsions (+ circulation) at the witnesses,
+        # each witness row in full (weight 1 − β) and in the null space (weight β).
+        J_rows, V_rows = J_E[:, 3:], V_att
         if m:
             Jw = self._row_jacobians(J_E, p_E, rows, p_l, p_r)
             s_l, s_r = self._repulsion_speeds(dist, weights, en[0], en[1])
-            V_l = np.array(s_l)[:, None] * n_l
-            V_r = np.array(s_r)[:, None] * n_l
-            axes = mem_old[MEMORY:].reshape(self._n_rows, self._n_rows, 3)
-            new_axes = np.zeros_like(axes)
-            for j in range(m):
-                rl, rr = rows[2 + j], rows[2 + m + j]
-                if P.circulation > 0.0:
-                    a = axes[rl, rr]
-                    if not a.any():
-                        a = self._circulation_axis(n_l[j], V_att[0] - V_att[1])
-                    new_axes[rl, rr] = a
-                    t_hat = np.cross(a, n_l[j])
-                    nt = np.linalg.norm(t_hat)
-                    if nt > 1e-9:
-                        t_hat /= nt
-                        V_l[j] += P.circulation * abs(s_l[j]) * t_hat
-                        V_r[j] -= P.circulation * abs(s_r[j]) * t_hat
-                for Jm, v, row in ((Jw[2 + j], V_l[j], rl), (Jw[2 + m + j], V_r[j], rr)):
-                    beta = 0.0 if (N is None or self._on_ee[row]) else min(1.0, max(0.0, dist[j] - self._d)
-                                                                            / max(P.critical_clearance, 1e-12))
-                    if beta < 1.0:
-                        J_rows.append(Jm)
-                        V_rows.append((1.0 - beta) * v)
-                    if beta > 0.0:
-                        J_rows.append(Jm @ N)
-                        V_rows.append(beta * v)
-            mem[MEMORY:] = new_axes.ravel()
-        else:
+            V_w = np.concatenate((np.array(s_l)[:, None] * n_l, np.array(s_r)[:, None] * n_l))  # left, right
+            if P.circulation > 0.0:
+                mem[MEMORY:] = self._circulate(V_w, mem_old[MEMORY:], rows, n_l, s_l, s_r, V_att, m)
+            elif mem_old[MEMORY:].any():
+                mem[MEMORY:] = 0.0
+            J_w = Jw[2:]
+            if N is None:
+                J_rows, V_rows = np.concatenate((J_rows, J_w)), np.concatenate((V_rows, V_w))
+            else:
+                rho = np.asarray(dist) - self._d
+                beta = np.minimum(np.maximum(rho, 0.0) * (1.0 / max(P.critical_clearance, 1e-12)), 1.0)
+                beta = np.concatenate((beta, beta))
+                beta[self._on_ee[rows[2:]]] = 0.0
+                full, null = beta < 1.0, beta > 0.0
+                J_rows = np.concatenate((J_rows, J_w[full], J_w[null] @ N))
+                V_rows = np.concatenate((V_rows, (1.0 - beta[full])[:, None] * V_w[full],
+                                         beta[null][:, None] * V_w[null]))
+            V_l, V_r = V_w[:m], V_w[m:]
+        elif mem_old[MEMORY:].any():
             mem[MEMORY:] = 0.0
-        qd += self._map(np.array(J_rows), np.array(V_rows))       # Eq 21–23, damped inverses
+        qd += self._map(J_rows, V_rows)                            # Eq 21–23, damped inverses
 
         # Watchdog (undisturbed command), then Algorithm 1's disturbance as in VP-APF.
         c_l, c_r = self._cols
-        slow = max(np.linalg.norm(qd[c_l]), np.linalg.norm(qd[c_r])) < P.watchdog_speed
+        slow = max(qd[c_l] @ qd[c_l], qd[c_r] @ qd[c_r]) < P.watchdog_speed ** 2
         # Away from the targets; on conflicting goals only the leader's counts (the follower stops
         # where d allows, which is the end of the task, not a deadlock).
         away = (en[1 - plan.yielding] if plan.conflict and plan.yielding >= 0 else en.max()) >= self._tol
@@ -411,12 +417,34 @@ class VpApfPlusController(VpApfController):
         discrete_state.get_mutable_value(self._telemetry_index)[:] = tel
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
+    def _circulate(self, V_w, axes_old, rows, n_l, s_l, s_r, V_att, m):
+        """Add the circulation speeds to the witness rows V_w (left then right) in place; returns the
+        new axis memory: each pair in range keeps the axis it was given when it came into range."""
+        P = self._P
+        axes = axes_old.reshape(self._n_rows, self._n_rows, 3)
+        new_axes = np.zeros_like(axes)
+        for j in range(m):
+            rl, rr = rows[2 + j], rows[2 + m + j]
+            a = axes[rl, rr]
+            if not a.any():
+                a = self._circulation_axis(n_l[j], V_att[0] - V_att[1])
+            new_axes[rl, rr] = a
+            t_hat = np.cross(a, n_l[j])
+            nt = np.linalg.norm(t_hat)
+            if nt > 1e-9:
+                t_hat /= nt
+                V_w[j] += P.circulation * abs(s_l[j]) * t_hat
+                V_w[m + j] -= P.circulation * abs(s_r[j]) * t_hat
+        return new_axes.ravel()
+
     def _damp(self, qd, Jw, n_l, dist, m, passes: int = 3):
         """The velocity damper: for each repelling pair, ḋ = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ, with
         ρ = max(d_i − d, 0); a violated row is met by the least-norm change of q̇ along its
         gradient, over a few passes (the rows are few and nearly independent)."""
         G = np.einsum("jk,jkn->jn", n_l, Jw[2:2 + m] - Jw[2 + m:2 + 2 * m])  # ∂d_i/∂q, (m, nv)
         bound = -self._P.damper_rate * np.maximum(np.asarray(dist) - self._d, 0.0)
+        if (G @ qd >= bound).all():
+            return qd
         for _ in range(passes):
             rate = G @ qd
             worst = int(np.argmin(rate - bound))
