@@ -184,3 +184,25 @@ class TestRuns(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestDamper(unittest.TestCase):
+    def test_no_pair_closes_faster_than_its_bound(self):
+        sim = build_simulation(crossing())
+        law = sim.controller
+        rng = np.random.default_rng(4)
+        for _ in range(20):
+            m = 2
+            Jw = np.zeros((2 + 2 * m, 3, 12))
+            Jw[2:2 + m, :, :6] = rng.normal(size=(m, 3, 6))   # left witnesses move with the left joints
+            Jw[2 + m:, :, 6:] = rng.normal(size=(m, 3, 6))
+            n_l = rng.normal(size=(m, 3))
+            n_l /= np.linalg.norm(n_l, axis=1, keepdims=True)
+            dist = [law._d + 0.01, law._d + 0.03]
+            qd = rng.normal(size=12)
+            out = law._damp(qd, Jw, n_l, dist, m, passes=50)
+            G = np.einsum("jk,jkn->jn", n_l, Jw[2:2 + m] - Jw[2 + m:])
+            bound = -law._P.damper_rate * (np.array(dist) - law._d)
+            self.assertTrue(np.all(G @ out >= bound - 1e-9), (G @ out, bound))
+            if np.all(G @ qd >= bound):
+                np.testing.assert_array_equal(out, qd)  # an allowed command is not touched
