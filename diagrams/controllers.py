@@ -60,7 +60,8 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
         from systems.vp_apf_plus import VpApfPlusController
         P = scenario.vp_apf_plus
         planner = DualArmPlanner(load=partial(load_dual_arm, scenario=scenario),
-                                 safety_distance=scenario.safety_distance, margin=P.plan_margin)
+                                 safety_distance=scenario.safety_distance, margin=P.plan_margin,
+                                 joint_margin=P.limit_band)
         law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,
                                   scenario.control_period, scenario.goal_tolerance, station.q0, P,
                                   seed=scenario.seed, planner=planner)

@@ -36,9 +36,13 @@ class DualArmPlanner:
         safety_distance: d [m].
         margin: [m], the postures and paths keep the arms d + margin apart.
         edge_step: [rad], the collision checker's interpolation step along an edge.
+        joint_margin: [rad], goal postures keep their joints this far inside the joint limits where
+            they can (the law's joint-limit term pushes joints out of that band, and a posture inside
+            it would be fought by it).
     """
 
-    def __init__(self, *, load, safety_distance: float, margin: float, edge_step: float = 0.02):
+    def __init__(self, *, load, safety_distance: float, margin: float, edge_step: float = 0.02,
+                 joint_margin: float = 0.0):
         rb = RobotDiagramBuilder(time_step=0.0)
         self.arms = load(rb.plant(), rb.scene_graph())
         self._model = rb.Build()
@@ -56,6 +60,7 @@ class DualArmPlanner:
         self.q_lower, self.q_upper = np.full(nq, -np.inf), np.full(nq, np.inf)
         for a in self.arms:
             self.q_lower[a.q_indices], self.q_upper[a.q_indices] = a.q_lower, a.q_upper
+        self.joint_margin = float(joint_margin)
 
     def set_margin(self, margin: float) -> None:
         """Postures and paths from now on keep the arms d + margin apart."""
@@ -100,7 +105,7 @@ class DualArmPlanner:
         return bool(self.checker.CheckEdgeCollisionFree(q0, q1))
 
     # -- goal posture -----------------------------------------------------------------------------
-    def _ik(self, q_start, goals, guess, leader, clearance, tol):
+    def _ik(self, q_start, goals, guess, leader, clearance, tol, inside=False):
         W = self.plant.world_frame()
         ik = InverseKinematics(self.plant, self._ctx)
         for i, (arm, goal) in enumerate(zip(self.arms, goals)):
@@ -112,6 +117,10 @@ class DualArmPlanner:
         if clearance:
             ik.AddMinimumDistanceLowerBoundConstraint(self.clearance + 0.002, self.clearance + 0.05)
         prog = ik.prog()
+        if inside:
+            lo, hi = self.q_lower + self.joint_margin, self.q_upper - self.joint_margin
+            ok = lo < hi
+            prog.AddBoundingBoxConstraint(lo[ok], hi[ok], ik.q()[ok])
         prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
         for nudge in (0.0, 0.02):  # a singular guess (arms stretched) can stall SNOPT: nudge it once
             prog.SetInitialGuess(ik.q(), guess + nudge * np.sin(np.arange(len(guess)) + 1.0))
@@ -130,7 +139,8 @@ class DualArmPlanner:
         other arm (for a yield, first with the follower where it is), the start, then random postures; of the postures found (the first two without a
         leader) the one with the least joint travel is kept (squared; for a yield the largest joint's,
         among those that bring the
-        follower within 2 cm of the best one's goal distance). None if none."""
+        follower within 2 cm of the best one's goal distance). Each posture keeps `joint_margin`
+        inside the joint limits where the solver finds one that does. None if none."""
         q_start = np.asarray(q_start, dtype=float)
         goals = np.asarray(goals, dtype=float)
         free_ik = self._ik(q_start, goals, q_start, leader, clearance=False, tol=tol)
@@ -143,7 +153,11 @@ class DualArmPlanner:
         for k in range(seeds):
             guess = guesses[k] if k < len(guesses) else rng.uniform(np.maximum(self.q_lower, -np.pi),
                                                                    np.minimum(self.q_upper, np.pi))
-            q = self._ik(q_start, goals, guess, leader, clearance=True, tol=tol)
+            q = None
+            for inside in ((True, False) if self.joint_margin > 0.0 else (False,)):
+                q = self._ik(q_start, goals, guess, leader, clearance=True, tol=tol, inside=inside)
+                if q is not None:
+                    break
             if q is None or not self.free(q):
                 continue
             miss = 0.0 if leader is None else float(np.linalg.norm(self.ee_positions(q)[1 - leader] - goals[1 - leader]))

@@ -290,14 +290,42 @@ class VpApfPlusController(VpApfController):
             N[self._blocks[k]] -= block
         return N
 
-    def _limits(self, q) -> np.ndarray:
-        """Joint-limit avoidance speed: limit_gain × depth inside the limit_band, away from the limit."""
+    def _limits(self, q, q_ref) -> np.ndarray:
+        """Joint-limit avoidance speed: limit_gain × depth inside the limit band, away from the limit;
+        the band is narrowed to the reference posture's own distance to the limit (a goal posture
+        near a limit is not fought)."""
         P = self._P
         if P.limit_gain == 0.0 or P.limit_band == 0.0:
             return np.zeros(self._nv)
-        lo = np.maximum(0.0, P.limit_band - (q - self._q_lower))
-        hi = np.maximum(0.0, P.limit_band - (self._q_upper - q))
+        band_lo = np.minimum(P.limit_band, np.maximum(q_ref - self._q_lower, 0.0))
+        band_hi = np.minimum(P.limit_band, np.maximum(self._q_upper - q_ref, 0.0))
+        lo = np.maximum(0.0, band_lo - (q - self._q_lower))
+        hi = np.maximum(0.0, band_hi - (self._q_upper - q))
         return P.limit_gain * (lo - hi)
+
+    def _joint_velocity(self, J_E, J_w, V_att, V_w, beta, posture, qd_ff, free):
+        """Eq 21–23 with the null-space terms: q̇ = q̇_ff + Σ J_E⁺ v_att + N (posture + limits)
+        + Σ_witnesses [β (J_m N)⁺ + (1 − β) J_m⁺] v_w, the joints outside `free` (None: all) taken
+        out of every Jacobian and term."""
+        if free is not None:
+            J_E = J_E * free
+            J_w = None if J_w is None else J_w * free
+            posture = posture * free
+            qd_ff = None if qd_ff is None else qd_ff * free
+        P = self._P
+        N = self._null_space(J_E) if P.null_space else None
+        qd = np.zeros(self._nv) if qd_ff is None else qd_ff.copy()
+        qd += posture if N is None else N @ posture
+        J_rows, V_rows = J_E[:, 3:], V_att
+        if J_w is not None:
+            if beta is None:
+                J_rows, V_rows = np.concatenate((J_rows, J_w)), np.concatenate((V_rows, V_w))
+            else:
+                full, null = beta < 1.0, beta > 0.0
+                J_rows = np.concatenate((J_rows, J_w[full], J_w[null] @ N))
+                V_rows = np.concatenate((V_rows, (1.0 - beta[full])[:, None] * V_w[full],
+                                         beta[null][:, None] * V_w[null]))
+        return qd + self._map(J_rows, V_rows)                      # Eq 21–23, damped inverses
 
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
@@ -349,41 +377,35 @@ class VpApfPlusController(VpApfController):
 
         d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_scene_graph(query)
         m = len(dist)
-        N = self._null_space(J_E) if (P.null_space and (P.goal_posture or m)) else None
-
-        # Joint-space terms: path velocity, goal posture and joint limits (in the null space).
-        qd = np.zeros(self._nv) if qd_ff is None else qd_ff.copy()
         use_posture = P.goal_posture and plan.kind != "none"  # "none": no goal posture was found
-        posture = (P.posture_gain * (q_ref - q) if use_posture else np.zeros(self._nv)) + self._limits(q)
-        qd += posture if N is None else N @ posture
+        posture = (P.posture_gain * (q_ref - q) if use_posture else np.zeros(self._nv)) + self._limits(q, q_ref)
 
-        # Cartesian rows: the two attractions, then the repulsions (+ circulation) at the witnesses,
-        # each witness row in full (weight 1 − β) and in the null space (weight β).
-        J_rows, V_rows = J_E[:, 3:], V_att
+        # The repulsions (+ circulation) at the witnesses, and how much of each goes to the null space.
+        J_w = V_w = beta = None
         if m:
             Jw = self._row_jacobians(J_E, p_E, rows, p_l, p_r)
+            J_w = Jw[2:]
             s_l, s_r = self._repulsion_speeds(dist, weights, en[0], en[1])
             V_w = np.concatenate((np.array(s_l)[:, None] * n_l, np.array(s_r)[:, None] * n_l))  # left, right
             if P.circulation > 0.0:
                 mem[MEMORY:] = self._circulate(V_w, mem_old[MEMORY:], rows, n_l, s_l, s_r, V_att, m)
             elif mem_old[MEMORY:].any():
                 mem[MEMORY:] = 0.0
-            J_w = Jw[2:]
-            if N is None:
-                J_rows, V_rows = np.concatenate((J_rows, J_w)), np.concatenate((V_rows, V_w))
-            else:
+            if P.null_space:
                 rho = np.asarray(dist) - self._d
                 beta = np.minimum(np.maximum(rho, 0.0) * (1.0 / max(P.critical_clearance, 1e-12)), 1.0)
                 beta = np.concatenate((beta, beta))
                 beta[self._on_ee[rows[2:]]] = 0.0
-                full, null = beta < 1.0, beta > 0.0
-                J_rows = np.concatenate((J_rows, J_w[full], J_w[null] @ N))
-                V_rows = np.concatenate((V_rows, (1.0 - beta[full])[:, None] * V_w[full],
-                                         beta[null][:, None] * V_w[null]))
             V_l, V_r = V_w[:m], V_w[m:]
         elif mem_old[MEMORY:].any():
             mem[MEMORY:] = 0.0
-        qd += self._map(J_rows, V_rows)                            # Eq 21–23, damped inverses
+        qd = self._joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, None)
+        # A joint at its limit that the command pushes further is taken out of every task and the
+        # rest re-solved (saturation in the null space, Flacco, De Luca & Khatib 2012): else the
+        # clamp at the limit eats the end-effector's motion and the arm stalls short of its goal.
+        locked = ((q_des <= self._q_lower + 1e-9) & (qd < 0.0)) | ((q_des >= self._q_upper - 1e-9) & (qd > 0.0))
+        if locked.any():
+            qd = self._joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, ~locked)
 
         # Watchdog (undisturbed command), then Algorithm 1's disturbance as in VP-APF.
         c_l, c_r = self._cols

@@ -11,7 +11,8 @@ import run_sim
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"scenario", "method", "seed", "sim_time_s", "wall_time_s", "safety_distance_m", "min_distance_m",
         "final_distance_m", "collided", "safety_violated", "goal_tolerance_m", "goal_error_m", "reached",
-        "time_to_goal_s", "iterations", "controller_step_us", "max_joint_speed_rad_s", "max_joint_torque_nm"}
+        "time_to_goal_s", "iterations", "controller_step_us", "max_joint_speed_rad_s", "max_joint_torque_nm",
+        "yielded"}
 
 
 def cli(*args):
@@ -55,6 +56,8 @@ class TestCli(unittest.TestCase):
             "nan goal": ("goal_right: [.nan, 0.0, 0.0]\n", "not finite"),
             "negative gain": ("vp_apf: {eta: -1.0}\n", "vp_apf.eta"),
             "wrong length": ("q0_left: [0, 0]\n", "q0_left"),
+            "unknown leader": ("vp_apf_plus: {leader: middle}\n", "vp_apf_plus.leader"),
+            "negative damper": ("vp_apf_plus: {damper_rate: -1.0}\n", "vp_apf_plus.damper_rate"),
         }
         with tempfile.TemporaryDirectory() as d:
             for name, (text, _) in files.items():
