@@ -18,9 +18,12 @@ For arm k with end-effector E, in every control period:
   Eq 21–23    q̇ = q̇_ff + J_E⁺ v_att + N_E (K (q_ref − q) + q̇_limits)
                  + Σ_{witness on E's link} J_m⁺ (v_rep + v_c)
                  + Σ_{other witnesses} [β (J_m N_E)⁺ + (1 − β) J_m⁺] (v_rep + v_c),
-              N_E = I − J_E⁺ J_E the end-effector task's null-space projector (exact pseudo-inverse,
-              from the SVD), β = min(1, ρ/critical_clearance): task priority (Maciejewski & Klein
-              1985) away from d, Eq 22's full repulsion close to it; q̇_ff the path's velocity.
+              N_E = I − J_E⁺ J_E the end-effector task's null-space projector (exact pseudo-inverse:
+              Jᵀ(J Jᵀ)⁻¹, the SVD near a singularity), β = min(1, ρ/critical_clearance): task
+              priority (Maciejewski & Klein 1985) away from d, Eq 22's full repulsion close to it;
+              q̇_ff the path's velocity. A joint at its limit that q̇ pushes further is taken out of
+              every Jacobian and term and q̇ re-solved (saturation in the null space, Flacco et al.
+              2012); q̇_limits pushes joints out of limit_band, never past the reference posture.
   watchdog    both arms commanded slower than watchdog_speed, not at their targets, for
               watchdog_time: if they are closer than d + p1, the leader keeps its goal and the
               follower yields (the plan is remade to the posture nearest its goal that keeps
@@ -73,9 +76,10 @@ def _inverse_3x3(A):
 class Plan:
     """A plan (immutable; replaced, never edited): dense waypoints W (K, nq), end-effector positions
     along them E (K, 2, 3), segment durations T (K − 1,), the largest-joint distance left at each
-    waypoint D (K,), the final end-effector targets (2, 3), the
-    goals it was made for, the arm that yields (−1: none), whether the goals conflict, and which path
-    was found (straight, arm by arm, rrt, none)."""
+    waypoint D (K,), the final end-effector targets (2, 3), the goals it was made for, the arm that
+    yields (−1: none), whether the goals provably conflict, and which path was found (straight,
+    arm_by_arm, rrt; posture: none found, the goal posture is pulled directly; none: no goal
+    posture either, VP-APF's attraction to the goals)."""
 
     W: np.ndarray
     E: np.ndarray

@@ -148,6 +148,7 @@ class TestSwitches(unittest.TestCase):
             return sim.logs()["desired"].data()
         full = desired()
         for params in ({"plan": False}, {"goal_posture": False}, {"null_space": False}, {"circulation": 0.5},
+                       {"damper_rate": 0.0},
                        {"watchdog": False, "plan": False, "goal_posture": False}):
             with self.subTest(**params):
                 self.assertGreater(np.abs(desired(**params) - full).max(), 1e-3)
