@@ -54,8 +54,8 @@ from systems.apf_params import VpApfPlusParams
 from systems.vp_apf import VpApfController
 
 # plan_status / memory layout (discrete state).
-S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, PLAN_OK, CLOSE, SPEED = range(10)
-MEMORY = 10  # then the circulation axes, 3 per (left row, right row) pair
+S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED = range(9)
+MEMORY = 9  # then the circulation axes, 3 per (left row, right row) pair
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
 
@@ -242,7 +242,6 @@ class VpApfPlusController(VpApfController):
         mem = state.get_mutable_discrete_state(self._mem_index).get_mutable_value()
         mem[:] = 0.0
         mem[YIELDING] = mem[YIELDED] = plan.yielding
-        mem[PLAN_OK] = float(plan.kind != "none")
 
     def _supervise(self, context, state):
         """10 Hz: replan when the goals moved, when the watchdog fired, or when a yield is over."""
@@ -274,7 +273,6 @@ class VpApfPlusController(VpApfController):
         if plan.yielding >= 0:
             mem[YIELDED] = plan.yielding
             mem[YIELD_T0] = t
-        mem[PLAN_OK] = float(plan.kind != "none")
 
     # -- the update -------------------------------------------------------------------------------
     def _null_space(self, J_E) -> np.ndarray:
