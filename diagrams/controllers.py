@@ -54,12 +54,12 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
                               scenario.control_period, scenario.goal_tolerance, station.q0,
                               scenario.vp_apf, seed=scenario.seed)
     elif scenario.method == "vp_apf_plus":
-        from functools import partial
-        from diagrams.station import load_dual_arm
+        from diagrams.diffik_qp import make_collision_checker
         from systems.dual_arm_planner import DualArmPlanner
         from systems.vp_apf_plus import VpApfPlusController
         P = scenario.vp_apf_plus
-        planner = DualArmPlanner(load=partial(load_dual_arm, scenario=scenario),
+        checker, arms = make_collision_checker(scenario)
+        planner = DualArmPlanner(checker=checker, arms=arms,
                                  safety_distance=scenario.safety_distance, margin=P.plan_margin,
                                  joint_margin=P.limit_band)
         law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,

@@ -14,15 +14,14 @@ collision-free joint-space path to it, with Drake's own tools.
     checker's interpolation step). The RRT is the one piece written here: pydrake has no sampling
     planner.
 
-Everything is deterministic in the `rng` it is given. The planner owns its own plant (the
-checker's), built once; it never touches the simulated plant.
+Everything is deterministic in the `rng` it is given. The planner works on the collision
+checker's own plant (the one `diffik_qp` builds), made once; it never touches the simulated plant.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.solvers import Solve
 
 
@@ -30,9 +29,10 @@ class DualArmPlanner:
     """Goal postures and joint-space paths for the two arms of one robot (see module docstring).
 
     Args:
-        load: a function (plant, scene_graph) -> (left, right) `ArmHandles` that parses the robot,
-            finalizes the plant and applies the station's collision filters (`diagrams.station.
-            load_dual_arm` bound to a scenario).
+        checker: a SceneGraphCollisionChecker over both arms with the station's collision filters
+            (`diagrams.diffik_qp.make_collision_checker`, the QP peer's); the planner sets its
+            robot–robot padding and edge step, and solves its IK on the checker's own model.
+        arms: the (left, right) `ArmHandles` of the checker's plant.
         safety_distance: d [m].
         margin: [m], the postures and paths keep the arms d + margin apart.
         edge_step: [rad], the collision checker's interpolation step along an edge.
@@ -41,17 +41,14 @@ class DualArmPlanner:
             it would be fought by it).
     """
 
-    def __init__(self, *, load, safety_distance: float, margin: float, edge_step: float = 0.02,
+    def __init__(self, *, checker, arms, safety_distance: float, margin: float, edge_step: float = 0.02,
                  joint_margin: float = 0.0):
-        rb = RobotDiagramBuilder(time_step=0.0)
-        self.arms = load(rb.plant(), rb.scene_graph())
-        self._model = rb.Build()
+        self.checker, self.arms = checker, tuple(arms)
+        self._model = checker.model()
         self.plant = self._model.plant()
         self.safety_distance = float(safety_distance)
-        self.clearance = self.safety_distance + float(margin)
-        self.checker = SceneGraphCollisionChecker(
-            model=self._model, robot_model_instances=[a.instance for a in self.arms], edge_step_size=edge_step,
-            env_collision_padding=0.0, self_collision_padding=self.clearance)
+        checker.set_edge_step_size(edge_step)
+        self.set_margin(margin)
         self._root = self._model.CreateDefaultContext()
         self._ctx = self.plant.GetMyMutableContextFromRoot(self._root)
         self._sg_ctx = self._model.scene_graph().GetMyContextFromRoot(self._root)

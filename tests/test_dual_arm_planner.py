@@ -2,12 +2,10 @@
 the conflict proof, determinism."""
 
 import unittest
-from functools import partial
-
 import numpy as np
 
+from diagrams.diffik_qp import make_collision_checker
 from diagrams.scenario import load_scenario
-from diagrams.station import load_dual_arm
 from systems.dual_arm_planner import DualArmPlanner
 
 
@@ -15,7 +13,8 @@ class TestPlanner(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.sc = load_scenario("crossing")
-        cls.planner = DualArmPlanner(load=partial(load_dual_arm, scenario=cls.sc),
+        checker, arms = make_collision_checker(cls.sc)
+        cls.planner = DualArmPlanner(checker=checker, arms=arms,
                                      safety_distance=cls.sc.safety_distance, margin=0.02)
         cls.q0 = np.r_[cls.sc.q0_left, cls.sc.q0_right]
         cls.goals = np.array([cls.sc.goal_left, cls.sc.goal_right])
