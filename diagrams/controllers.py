@@ -70,10 +70,6 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
                              scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
-    params = getattr(scenario, scenario.method, None)
-    inspector = station.scene_graph.model_inspector()
     if hasattr(law, "bind_geometry"):
-        law.bind_geometry(inspector)
-    if getattr(params, "distance_backend", "scene_graph") == "numpy":
-        law.use_numpy_distance(inspector)
+        law.bind_geometry(station.scene_graph.model_inspector())
     return law

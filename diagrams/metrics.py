@@ -76,6 +76,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "iterations": iterations,
         "controller_step_us": step_us,
         "qp_failure_steps": getattr(sim.controller, "qp_failure_steps", None),
+        "backend": getattr(sim.controller, "backend", None),
         **_law_summary(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),

@@ -1,20 +1,20 @@
 """The speed benchmark (`python run_sim.py perf`): every method on `paper`, in one process, after a
 warm-up, repeated; medians with their spread, and the ratios the project's speed targets name:
 
-  1. VP-APF controller update: median ≤ 100 µs, p99 ≤ 500 µs (time inside the update callback);
-  2. closed loop vs plant alone: wall(vp_apf) ≤ 1.5 × wall(hold);
-  3. VP-APF step ≤ 0.5 × diffik_qp step;
-  4. T-APF step no slower than VP-APF's;
-  5. vp_apf_plus's step ≤ 1.5 × VP-APF's (its components cost at most half of the law again).
+  1. the update (time inside the update callback) of vp_apf, t_apf and vp_apf_plus: median ≤ 25 µs,
+     p99 ≤ 100 µs;
+  2. the law's share of the loop: wall(vp_apf) ≤ 1.1 × wall(replay[vp_apf]);
+  3. vp_apf's update ≤ 0.15 × diffik_qp's (Drake's QP peer);
+  4. vp_apf_plus's update ≤ 1.5 × vp_apf's (its components cost at most half of the law again).
 
 Two VP-APF variants are timed alongside: every pair inside p1 repelling (`pair_band: .inf`) and the
-numpy distance backend (`distance_backend: numpy`). And one baseline: `replay[vp_apf]`, the station
-alone following vp_apf's recorded desired state through a C++ TrajectorySource, i.e. the plant's cost
-for the motion the law produces (its arms move and come close, `hold`'s stand still), so that
-wall(vp_apf) − wall(replay) is what the law itself costs the loop. And `floor[vp_apf]`: an instrument
-in vp_apf's place that makes vp_apf's per-update Drake calls and reads and none of its arithmetic,
-replaying vp_apf's recorded desired state (same motion, same pairs): the least any law that calls
-pydrake every update costs here.
+SceneGraph geometry backend (`backend: scene_graph`, the path for robots the compiled one cannot
+represent). And one baseline: `replay[vp_apf]`, the station alone following vp_apf's recorded desired
+state through a C++ TrajectorySource, i.e. the plant's cost for the motion the law produces (its arms
+move and come close, `hold`'s stand still), so that wall(vp_apf) − wall(replay) is what the law
+itself costs the loop. And `floor[vp_apf]`: an instrument in vp_apf's place that reads its ports and
+writes its state as vp_apf does, and computes nothing (it replays vp_apf's recorded desired state):
+the least any Python LeafSystem with a periodic update costs here.
 
 Timings are measurements of this machine and are never asserted in a test.
 """
@@ -30,13 +30,12 @@ import time
 import numpy as np
 
 from diagrams.scenario import load_scenario
-from systems.apf_common import _KV
 from systems.vp_apf import VpApfController
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "vp_apf_plus", "diffik_qp")
-# VP-APF variants timed alongside (not targets): every pair repels, and the numpy distance backend.
+# VP-APF variants timed alongside (not targets): every pair repels, and the SceneGraph geometry.
 VARIANTS = {"vp_apf[pair_band=.inf]": ("vp_apf", "pair_band", math.inf),
-            "vp_apf[distance_backend=numpy]": ("vp_apf", "distance_backend", "numpy")}
+            "vp_apf[backend=scene_graph]": ("vp_apf", "backend", "scene_graph")}
 REPLAY = "replay[vp_apf]"
 FLOOR = "floor[vp_apf]"
 RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
@@ -75,10 +74,9 @@ def _build_floor(sc, times, desired):
 
 
 class _DrakeCallsOnly(VpApfController):
-    """A benchmark instrument, not a controller: the Drake calls and reads of one vp_apf update
-    (ports, the kinematics update, both end-effector Jacobians and positions, the distance query
-    at the same bound, the kept pairs' ids, normals, witnesses and poses), none of its arithmetic;
-    the desired state is replayed from `recorded` (rows per control period)."""
+    """A benchmark instrument, not a controller: the port reads and state writes of one vp_apf
+    update, none of its geometry or arithmetic; the desired state is replayed from `recorded`
+    (rows per control period)."""
 
     def __init__(self, recorded, *args):
         super().__init__(*args)
@@ -86,26 +84,9 @@ class _DrakeCallsOnly(VpApfController):
 
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
-        x = self._state_port.Eval(context)
-        query = self._query_port.Eval(context)
-        plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
-        plant.SetPositions(ctx, x[:self._nq])
-        for ee in self._ee:
-            plant.CalcJacobianSpatialVelocity(ctx, _KV, ee, z3, W, W)
-            plant.CalcPointsPositions(ctx, ee, z3, W)
-        pairs, dist = self._nearby_pairs(query)
-        self._hint = math.inf
-        if dist:
-            self._hint, keep, _ = self._select(dist)
-            posed = set()
-            for i in keep:
-                pair = pairs[i]
-                id_a, id_b = pair.id_A, pair.id_B
-                ra, _ = self._row[id_a], self._row[id_b]
-                pair.nhat_BA_W, pair.p_ACa
-                if ra not in posed:
-                    posed.add(ra)
-                    query.GetPoseInWorld(id_a).GetAsMatrix34()
+        self._state_port.Eval(context)
+        self._goals_now(context)
+        discrete_state.get_mutable_value(self._telemetry_index)
         k = min(int(round(context.get_time() / self._dt)) + 1, len(self._recorded) - 1)
         discrete_state.get_mutable_value(self._desired_index)[:] = self._recorded[k]
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
@@ -155,18 +136,19 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
         }
     M = out["methods"]
     vp, ta, dq, ho, rp = M["vp_apf"], M["t_apf"], M["diffik_qp"], M["hold"], M[REPLAY]
-    out["targets"] = {
-        "vp_apf_step_median_us": {"value": vp["step_median_us"]["median"], "target": "<= 100"},
-        "vp_apf_step_p99_us": {"value": vp["step_p99_us"]["median"], "target": "<= 500"},
-        "wall_vp_apf_over_hold": {"value": round(vp["wall_time_s"]["median"] / ho["wall_time_s"]["median"], 3),
-                                  "target": "<= 1.5"},
+    plus = M["vp_apf_plus"]
+    out["targets"] = {}
+    for name, m in (("vp_apf", vp), ("t_apf", ta), ("vp_apf_plus", plus)):
+        out["targets"][f"{name}_step_median_us"] = {"value": m["step_median_us"]["median"], "target": "<= 25"}
+        out["targets"][f"{name}_step_p99_us"] = {"value": m["step_p99_us"]["median"], "target": "<= 100"}
+    out["targets"].update({
+        "wall_vp_apf_over_replay": {"value": round(vp["wall_time_s"]["median"] / rp["wall_time_s"]["median"], 3),
+                                    "target": "<= 1.1"},
         "step_vp_apf_over_diffik_qp": {"value": round(vp["step_median_us"]["median"] / dq["step_median_us"]["median"], 3),
-                                       "target": "<= 0.5"},
-        "step_t_apf_over_vp_apf": {"value": round(ta["step_median_us"]["median"] / vp["step_median_us"]["median"], 3),
-                                   "target": "<= 1.0"},
-        "step_vp_apf_plus_over_vp_apf": {"value": round(M["vp_apf_plus"]["step_median_us"]["median"]
-                                                        / vp["step_median_us"]["median"], 3), "target": "<= 1.5"},
-    }
+                                       "target": "<= 0.15"},
+        "step_vp_apf_plus_over_vp_apf": {"value": round(plus["step_median_us"]["median"] / vp["step_median_us"]["median"], 3),
+                                         "target": "<= 1.5"},
+    })
     for t in out["targets"].values():
         op, bound = t["target"].split()
         t["met"] = bool(t["value"] <= float(bound))
@@ -174,7 +156,7 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
     n_updates = round(load_scenario(scenario).duration / load_scenario(scenario).control_period)
     out["split"] = {
         "wall_replay_over_hold": round(rp["wall_time_s"]["median"] / ho["wall_time_s"]["median"], 3),
-        "wall_vp_apf_over_replay": round(vp["wall_time_s"]["median"] / rp["wall_time_s"]["median"], 3),
+        "wall_vp_apf_over_hold": round(vp["wall_time_s"]["median"] / ho["wall_time_s"]["median"], 3),
         "law_cost_per_update_us": round((vp["wall_time_s"]["median"] - rp["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "motion_cost_per_update_us": round((rp["wall_time_s"]["median"] - ho["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "floor_step_median_us": M[FLOOR]["step_median_us"]["median"],

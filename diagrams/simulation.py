@@ -128,7 +128,13 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True)
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
         visualizer = MeshcatVisualizer.AddToBuilder(
             builder, station.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 32))
-    return assemble(builder, station, scenario, controller, visualizer)
+    sim = assemble(builder, station, scenario, controller, visualizer)
+    if hasattr(controller, "check_backend"):
+        try:
+            controller.check_backend(sim.diagram, station.scene_graph)
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
+    return sim
 
 
 def assemble(builder, station: DualArmStation, scenario: Scenario, controller=None, visualizer=None) -> Simulation:

@@ -1,4 +1,4 @@
-"""What both potential-field laws share: ports, state, the per-step geometry, limits and telemetry.
+"""What the potential-field laws share: ports, state, the per-step geometry, limits and telemetry.
 
 `ApfLawBase` is a LeafSystem with
   inputs:  `estimated_state` (the plant's [q; v]), `query_object` (SceneGraph), `goals` (optional, 6:
@@ -6,23 +6,18 @@
   outputs: `desired_state` (the PIDs' [q; v], in the plant's order), `telemetry` (see TELEMETRY);
 and computes everything in one periodic discrete update (never in an output callback: STYLE.md).
 
-The per-step path is a fixed, short list of Drake calls and batched numpy operations:
-  - one SceneGraph signed-distance query. The station's filters leave only left-vs-right pairs; the
-    distance bound is d + p1, tightened to the previous closest distance + pair_band + 1 cm and
-    re-queried at d + p1 whenever the tight answer cannot be shown complete (so the pairs are exactly
-    those of the d + p1 query, only fewer are wrapped for Python);
-  - per repelling pair five reads (the two geometry ids, the normal, one witness point, one
-    geometry pose, shared by the pairs of one link) and the repulsion speed on Python floats;
-  - one kinematics update of a scratch plant context made once here, and per arm one end-effector
-    position and one spatial Jacobian J_E = [J_ω; J_v] (Drake);
-  - every witness point's translational Jacobian from its arm's J_E by the rigid-body shift
-        J_v(p) = (J_v(E) − [p − p_E]× J_ω) ⊙ mask_body,
-    mask_body the joints that move the body (exact for a body on the chain to E; `bind_geometry`
-    checks that against Drake's own Jacobian at the point and refuses other robots);
-  - every attraction and repulsion speed mapped to joint speeds at once (Eq 21–22: VP-APF's 3×3
-    damped solves in closed form on floats) and summed in one matrix product (Eq 23), the Jacobians
-    keeping all nv columns so that the sum is the plant's v.
-Subclasses give the law: `_attraction_gain`, `_repulsion_coefficients`, `_map`, `_finish`.
+Per update, Python reads the estimated state, calls one compiled law (`systems.kernels`) on the
+step's geometry, and writes the discrete state. The geometry (end-effector positions and Jacobians,
+every left-right pair within d + p1 with its witnesses and normal) comes from one of two backends:
+  compiled     each arm's serial chain and capsules, read from the MultibodyPlant and SceneGraph once
+               (`systems.serial_chain`, checked against both when the law is built) and evaluated in
+               compiled code: Section 3.1's segment distance over every capsule pair;
+  scene_graph  SceneGraph's signed-distance query and the plant's Jacobians, for any robot (the
+               witnesses' Jacobians by the rigid-body shift of the end-effector's, checked against
+               Drake's own in `bind_geometry`).
+`backend: auto` (the default) takes the compiled one where the robot allows it; `backend` says which
+ran. Either way the run's reported distances are SceneGraph's (the station's clearance monitor).
+Subclasses give the law: `_law` (a kernel) and its `_params`, and `_finish` (Algorithm 1).
 """
 
 from __future__ import annotations
@@ -36,7 +31,8 @@ from pydrake.geometry import QueryObject, Role
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.capsule_distance import all_pairs_closest
+from systems import kernels
+from systems.serial_chain import NotRepresentable, check_against_scene_graph, read_serial_chains
 
 # Telemetry layout (one row of the logged `telemetry` port).
 TELEMETRY = (["distance", "clearance"]
@@ -44,22 +40,19 @@ TELEMETRY = (["distance", "clearance"]
              + [f"v_att_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_rep_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs"])
-MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
+assert len(TELEMETRY) == kernels.TELEMETRY_SIZE
+MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = (kernels.MODE_FREE, kernels.MODE_REPULSING,
+                                                           kernels.MODE_DISTURBED, kernels.MODE_REACHED)
+MODE_COLUMNS = (TELEMETRY.index("mode_left"), TELEMETRY.index("mode_right"))
+GOAL_ERROR_COLUMNS = (TELEMETRY.index("goal_error_left"), TELEMETRY.index("goal_error_right"))
 _KV = JacobianWrtVariable.kV
-# [r]× as a linear map of r: (r @ _SKEW).reshape(3, 3) is the cross-product matrix of r.
-_SKEW = np.zeros((3, 9))
-for (_i, _j), (_k, _s) in {(0, 1): (2, -1.0), (0, 2): (1, 1.0), (1, 0): (2, 1.0), (1, 2): (0, -1.0),
-                           (2, 0): (1, -1.0), (2, 1): (0, 1.0)}.items():
-    _SKEW[_k, 3 * _i + _j] = _s
-# The tight distance bound's allowance for motion between two updates [m] (see module docstring).
-HINT_MARGIN = 0.01
+BACKENDS = ("auto", "compiled", "scene_graph")
 
 
 def damped_pinv_apply(J: np.ndarray, v: np.ndarray, damping: float) -> np.ndarray:
-    """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (finite at singular poses).
-
-    J may be one (3, n) Jacobian with v (3,), or a stack (M, 3, n) with v (M, 3): the result is then
-    the (M, n) rows J_i⁺ v_i, from one batched solve (J Jᵀ + λ² I is symmetric positive definite)."""
+    """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (numpy; the tests'
+    reference for the compiled `kernels.damped_pinv`). J may be (3, n) with v (3,), or a stack
+    (M, 3, n) with v (M, 3)."""
     if J.ndim == 2:
         return damped_pinv_apply(J[None], v[None], damping)[0]
     Jt = J.transpose(0, 2, 1)
@@ -68,15 +61,12 @@ def damped_pinv_apply(J: np.ndarray, v: np.ndarray, damping: float) -> np.ndarra
     return (Jt @ np.linalg.solve(A, v[:, :, None]))[:, :, 0]
 
 
-def _columns(indices: np.ndarray):
-    """A slice (a view, no copy) when the indices are contiguous, else the index array."""
-    if np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
-        return slice(int(indices[0]), int(indices[0]) + len(indices))
-    return indices
+def _cross_matrix(r):
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
 
 class ApfLawBase(LeafSystem):
-    """Base of the VP-APF and T-APF laws (see module docstring).
+    """Base of the T-APF, VP-APF and vp_apf_plus laws (see module docstring).
 
     Args:
         plant: the station's finalized MultibodyPlant (only its kinematics are used, on a private context).
@@ -87,14 +77,11 @@ class ApfLawBase(LeafSystem):
         control_period: [s] of the discrete update.
         goal_tolerance: [m].
         q0: the plant's initial positions (the initial desired state).
-        pair_band: [m], the pairs that repel are those within pair_band of the closest pair's
-            distance, weighted w = 1 − (d_i − d_min)/pair_band (see VpApfParams.pair_band): 0 is the
-            single closest pair of Eq 19, inf every pair inside the influence distance.
-        clearance_floor: [m], the smallest ρ used in the repulsion.
+        backend: auto, compiled or scene_graph (module docstring).
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, pair_band: float = 0.0, clearance_floor: float = 0.002):
+                 goal_tolerance, q0, backend: str = "auto"):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -105,43 +92,39 @@ class ApfLawBase(LeafSystem):
         self._d = float(safety_distance)
         self._p1 = float(influence_distance)
         self._bound = self._d + self._p1
-        self._inv_p1 = 1.0 / self._p1
         self._dt = float(control_period)
         self._tol = float(goal_tolerance)
-        self._band = float(pair_band)
-        self._floor = float(clearance_floor)
         self._zero3 = np.zeros(3)
-        self._cols = [_columns(a.v_indices) for a in self._arms]
         self._ee = [a.ee_frame for a in self._arms]
-        self._inv_v_limit = np.zeros(self._nv)  # 1 / joint velocity limit, in v order (0: not an arm joint)
-        for a in self._arms:
-            self._inv_v_limit[a.v_indices] = 1.0 / a.v_limit
         # The desired state integrates q̇ = v: every joint of the plant must be revolute or prismatic.
         if not (self._nq == self._nv and all(np.array_equal(a.q_indices, a.v_indices) for a in self._arms)):
             raise ValueError("the potential-field laws need a plant whose q̇ is v (revolute and prismatic joints only)")
-        self._inv_dt = 1.0 / self._dt
+        self._arm_of_v = np.full(self._nv, -1, dtype=np.int64)  # which arm each v entry drives
+        self._v_limit = np.full(self._nv, np.inf)
         self._q_lower = np.full(self._nq, -np.inf)
         self._q_upper = np.full(self._nq, np.inf)
-        for a in self._arms:
+        for k, a in enumerate(self._arms):
+            self._arm_of_v[a.v_indices] = k
+            self._v_limit[a.v_indices] = a.v_limit
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
-        # Geometry tables (bind_geometry): geometry id -> row; per row the joint mask of its body.
-        # Rows 0 and 1 are the two end-effectors.
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        self._backend_wanted = backend
+        # Geometry tables (bind_geometry, once): geometry id -> row, per row the joints that move its
+        # body; rows 0 and 1 are the two end-effectors. `backend` is the path bind_geometry chose.
         self._row = None
         self._mask = None
+        self._is_left = None
         self._foreign = False
-        self._backend = "scene_graph"
-        self._capsules = None
-        self._arm_rows = {}  # m -> arm of each row
-        # The previous update's closest distance: only a hint for the query's bound (any value gives
-        # the same pairs, see _pairs_scene_graph), so it is not part of the system's state.
-        self._hint = math.inf
+        self._chains = None
+        self.backend = None
+        self.backend_reason = None
         self.step_times_us: list[float] = []
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._goal_port = self.DeclareVectorInputPort("goals", 6)
-        self._goals_connected = None
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv)]
         self._desired_index = self.DeclareDiscreteState(BasicVector(x0))
         self._telemetry_index = self.DeclareDiscreteState(len(TELEMETRY))
@@ -149,12 +132,13 @@ class ApfLawBase(LeafSystem):
         self.DeclareStateOutputPort("desired_state", self._desired_index)
         self.DeclareStateOutputPort("telemetry", self._telemetry_index)
 
-    # -- geometry tables, built once ---------------------------------------------------------------
+    # -- geometry tables and backend, built once ---------------------------------------------------
     def bind_geometry(self, inspector) -> None:
-        """Map every proximity geometry of the arms to its arm and joint mask, once.
+        """Map every proximity geometry of the arms to its arm and joint mask, and choose the backend.
 
         Raises ValueError if a collision body is not on its arm's chain to the end-effector (the
-        shifted end-effector Jacobian would not be that body's Jacobian)."""
+        shifted end-effector Jacobian would not be that body's Jacobian), or if `backend: compiled`
+        was asked of a robot the compiled path cannot represent."""
         plant, ctx, W = self._plant, self._ctx, self._world
         rng = np.random.default_rng(0)
         q = np.zeros(self._nq)
@@ -164,7 +148,7 @@ class ApfLawBase(LeafSystem):
         plant.SetPositions(ctx, q)
         J_E = [plant.CalcJacobianSpatialVelocity(ctx, _KV, f, self._zero3, W, W) for f in self._ee]
         p_E = [plant.CalcPointsPositions(ctx, f, self._zero3, W)[:, 0] for f in self._ee]
-        row, masks, per_body = {}, [np.ones(self._nv), np.ones(self._nv)], {}
+        row, masks, per_body, arm_of_row = {}, [np.ones(self._nv), np.ones(self._nv)], {}, [0, 1]
         self._foreign = False  # proximity geometry on neither arm (a torso, a table): pairs to drop
         for gid in inspector.GetAllGeometryIds(Role.kProximity):
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
@@ -179,264 +163,98 @@ class ApfLawBase(LeafSystem):
                 p_B = np.array([0.1, -0.2, 0.3])
                 J_p = plant.CalcJacobianTranslationalVelocity(ctx, _KV, frame, p_B, W, W)
                 r = plant.CalcPointsPositions(ctx, frame, p_B, W)[:, 0] - p_E[k]
-                shifted = (J_E[k][3:] - (r @ _SKEW).reshape(3, 3) @ J_E[k][:3]) * mask
+                shifted = (J_E[k][3:] - _cross_matrix(r) @ J_E[k][:3]) * mask
                 if np.abs(shifted - J_p).max() > 1e-9 * (1.0 + np.abs(J_p).max()):
                     raise ValueError(f"collision body {body.name()!r} of the {self._arms[k].name} arm is not on "
                                      "the kinematic chain to the end-effector")
                 per_body[body.index()] = mask
             row[gid] = len(masks)
             masks.append(per_body[body.index()])
-        arm_of_row = [0, 1] + [self._body_to_arm[plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()]
-                               for g in row]
+            arm_of_row.append(k)
         self._row = row
-        self._mask = np.array(masks)[:, None, :]  # (rows, 1, nv): broadcasts over a Jacobian's 3 rows
+        self._mask = np.array(masks)  # (rows, nv)
         self._is_left = [k == 0 for k in arm_of_row]
+        self.backend, self.backend_reason = "scene_graph", None
+        if self._backend_wanted != "scene_graph":
+            try:
+                self._chains = read_serial_chains(plant, self._arms, inspector, row, self._mask)
+                self._chain_arrays = self._chains.arrays
+                self.backend = "compiled"
+            except NotRepresentable as e:
+                if self._backend_wanted == "compiled":
+                    raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
+                self.backend_reason = str(e)
+
+    def check_backend(self, diagram, scene_graph) -> None:
+        """On the built diagram: the compiled path's capsule distances against SceneGraph's (1e-3 m);
+        `auto` falls back to the SceneGraph path (and says why) where they disagree."""
+        if self.backend != "compiled":
+            return
+        try:
+            check_against_scene_graph(self._chains, self._plant, scene_graph, diagram, self._arms, self._row)
+        except NotRepresentable as e:
+            if self._backend_wanted == "compiled":
+                raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
+            self.backend, self.backend_reason, self._chains = "scene_graph", str(e), None
 
     # -- the update -------------------------------------------------------------------------------
+    def _goals_now(self, context) -> np.ndarray:
+        return self._goal_port.Eval(context).reshape(2, 3) if self._goal_port.HasValue(context) else self._goals
+
+    def _geometry(self, context, q):
+        """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring)."""
+        if self._chains is not None:
+            return self._chains.geometry(q, self._bound)
+        return self._geometry_scene_graph(self._query_port.Eval(context), q)
+
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
-        if self._goals_connected is None:
-            self._goals_connected = self._goal_port.HasValue(context)
-        x = self._state_port.Eval(context)
-        query = self._query_port.Eval(context)
-        if self._row is None:
-            self.bind_geometry(query.inspector())
-        goals = self._goal_port.Eval(context).reshape(2, 3) if self._goals_connected else self._goals
-        plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
-        ee_l, ee_r = self._ee
-        plant.SetPositions(ctx, x[:self._nq])
-        # Per arm: [J_ω; J_v] of the end-effector (6 × nv: the other arm's columns are zero) and its
-        # position. Keeping all nv columns makes the sum over every row (Eq 23) the plant's v.
-        J_E = np.array((plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_l, z3, W, W),
-                        plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_r, z3, W, W)))
-        p_E = np.concatenate((plant.CalcPointsPositions(ctx, ee_l, z3, W),
-                              plant.CalcPointsPositions(ctx, ee_r, z3, W)), axis=1).T
-        e = goals - p_E
-        (a0, a1, a2), (b0, b1, b2) = e.tolist()
-        en0, en1 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2), math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-        V_att = e * [[self._attraction_gain(en0)], [self._attraction_gain(en1)]]
-
-        # Repelling pairs: distances, band weights, the witness rows, n̂ pointing from the right
-        # arm to the left one, and both witness points in the world frame.
-        if self._backend == "numpy":
-            d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_numpy()
+        q = self._state_port.Eval(context)[:self._nq]
+        goals = self._goals_now(context)
+        tel = discrete_state.get_mutable_value(self._telemetry_index)
+        if self._chains is not None:  # one compiled call: the chains' geometry, then the law
+            qd = self._compiled_law(q, goals, self._chain_arrays, self._bound, self._mask, self._params, tel)
         else:
-            d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_scene_graph(query)
-        m = len(dist)
-        if m:
-            # Rows: the two end-effectors, the m left witnesses, the m right witnesses.
-            J = self._row_jacobians(J_E, p_E, rows, p_l, p_r)
-            s_l, s_r = self._repulsion_speeds(dist, weights, en0, en1)
-            V = np.concatenate((V_att, (np.array((s_l, s_r))[:, :, None] * n_l).reshape(-1, 3)))
-        else:
-            J, V = J_E[:, 3:], V_att
-
-        # Eq 21–23 (Jᵀ for T-APF): every row mapped and summed at once, in the plant's v order.
-        qd = self._map(J, V)
-        c_l, c_r = self._cols
-        q_l, mode_l = self._finish(0, qd[c_l], en0, m > 0, context)
-        q_r, mode_r = self._finish(1, qd[c_r], en1, m > 0, context)
-        if mode_l == MODE_DISTURBED:
-            qd[c_l] = q_l
-        if mode_r == MODE_DISTURBED:
-            qd[c_r] = q_r
-        self._command(discrete_state, qd)
-
-        tel = [d_min, d_min - self._d]
-        if m:
-            i = dist.index(d_min)
-            tel += (p_l[i].tolist() + p_r[i].tolist() + V_att.ravel().tolist() + V[2 + i].tolist()
-                    + V[2 + m + i].tolist())
-        else:
-            tel += [0.0] * 6 + V_att.ravel().tolist() + [0.0] * 6
-        tel += [mode_l, mode_r, en0, en1, m]
-        discrete_state.get_mutable_value(self._telemetry_index)[:] = tel
+            qd = self._law(goals, *self._geometry(context, q), self._mask, self._params, tel)
+        self._finish(context, qd, tel)
+        kernels.command(discrete_state.get_mutable_value(self._desired_index), qd, self._arm_of_v, self._v_limit,
+                        self._q_lower, self._q_upper, self._dt, self._nq)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
-    def _repulsion_speeds(self, dist, weights, en0, en1):
-        """Per repelling pair, the signed repulsion speeds of its left and right witness along n̂.
-
-        Eq 19–20 (Eq 12 for T-APF): speed = w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor,
-        with each arm's (c1, c2); Python floats (a handful per step)."""
-        (c1l, c2l), (c1r, c2r) = self._repulsion_coefficients(en0), self._repulsion_coefficients(en1)
-        d, floor, inv_p1 = self._d, self._floor, self._inv_p1
-        s_l, s_r = [], []
-        for d_i, w in zip(dist, weights):
-            rho = d_i - d
-            if rho < floor:
-                rho = floor
-            a = 1.0 / rho - inv_p1
-            if a < 0.0:
-                a = 0.0
-            b1, b2 = w * a / (rho * rho), w * a * a
-            s_l.append(c1l * b1 + c2l * b2)
-            s_r.append(-(c1r * b1 + c2r * b2))  # the right witness moves along −n̂
-        return s_l, s_r
-
-    def _command(self, discrete_state, qd) -> None:
-        """Limit q̇ to the joint velocity limits (per arm, direction kept; rarely active) and integrate
-        it into the desired state, within the position limits."""
-        ratio = np.abs(qd) * self._inv_v_limit
-        if ratio.max() > 1.0:
-            for c in self._cols:
-                s = ratio[c].max()
-                if s > 1.0:
-                    qd[c] /= s
-        desired = discrete_state.get_mutable_value(self._desired_index)
-        q_des = desired[:self._nq]
-        q_new = np.minimum(np.maximum(q_des + qd * self._dt, self._q_lower), self._q_upper)
-        desired[self._nq:] = (q_new - q_des) * self._inv_dt
-        desired[:self._nq] = q_new
-
-    def _row_jacobians(self, J_E, p_E, rows, p_l, p_r):
-        """(2 + 2m, 3, nv) translational Jacobians of the rows [end-effectors, m left witnesses, m
-        right witnesses], each its arm's end-effector spatial Jacobian shifted to the point (module
-        docstring) and masked to the joints that move the point's body."""
-        m = len(p_l)
-        arm = self._arm_rows.get(m)
-        if arm is None:
-            arm = self._arm_rows[m] = np.repeat(np.array([0, 1, 0, 1], dtype=np.intp), [1, 1, m, m])
-        J_arm = J_E[arm]
-        r = np.concatenate((p_E, p_l, p_r)) - p_E[arm]
-        J = J_arm[:, 3:] - (r @ _SKEW).reshape(-1, 3, 3) @ J_arm[:, :3]
-        J *= self._mask[rows]
-        return J
-
-    # -- which pairs repel ------------------------------------------------------------------------
-    def _select(self, dist: list):
-        """(d_min, indices of the repelling pairs, their band weights) for distances `dist`."""
-        d_min = min(dist)
-        if self._band == 0.0:
-            return d_min, [dist.index(d_min)], [1.0]
-        if self._band == math.inf:
-            return d_min, range(len(dist)), [1.0] * len(dist)
-        edge, inv = d_min + self._band, 1.0 / self._band
-        keep = [i for i, d_i in enumerate(dist) if d_i < edge]
-        return d_min, keep, [1.0 - (dist[i] - d_min) * inv for i in keep]
-
-    # -- distance backends: (d_min, distances, weights, rows [2, left witnesses, right witnesses]
-    #    (an index array into the geometry tables), n̂ (m, 3) from the right witness to the left one,
-    #    left witnesses (m, 3), right witnesses (m, 3)), in the world frame
-    def _pairs_scene_graph(self, query):
-        """SceneGraph's signed distances (the default).
-
-        The bound: with h the previous closest distance, a query at B = h + margin + band (below
-        d + p1) whose closest pair lies within h + margin has reported every pair within band of
-        it (all of them lie below B), so it equals the d + p1 query's answer for this law; otherwise
-        the d + p1 query is made."""
-        pairs, dist = self._nearby_pairs(query)
-        if not dist:
-            self._hint = math.inf
-            return math.inf, [], [], None, None, None, None
-        d_min, keep, weights = self._select(dist)
-        self._hint = d_min
+    # -- the SceneGraph path -------------------------------------------------------------------------
+    def _geometry_scene_graph(self, query, q):
+        """The plant's end-effector Jacobians and SceneGraph's pairs within d + p1, as arrays."""
+        plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
+        plant.SetPositions(ctx, q)
+        J_E = np.array([plant.CalcJacobianSpatialVelocity(ctx, _KV, f, z3, W, W) for f in self._ee])
+        p_E = np.array([plant.CalcPointsPositions(ctx, f, z3, W)[:, 0] for f in self._ee])
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(self._bound)
         row, is_left = self._row, self._is_left
-        rows_l, rows_r, normals, points, poses, kept = [0, 1], [], [], [], [], []
-        pose_of = {}  # left geometry row -> its world pose (3 × 4): pairs often share a link
-        for i in keep:
-            pair = pairs[i]
-            id_a, id_b = pair.id_A, pair.id_B
-            ra, rb = row[id_a], row[id_b]
-            kept.append(dist[i])
+        dist, n_l, p_l, row_l, row_r = [], [], [], [], []
+        pose_of = {}  # geometry id -> its world pose: pairs often share a link
+        for pair in pairs:
+            ra, rb = row.get(pair.id_A), row.get(pair.id_B)
+            if ra is None or rb is None:
+                continue  # geometry on neither arm (a torso, a table): each arm is the other's obstacle
+            n = pair.nhat_BA_W
+            if math.isnan(n.sum()):  # touching shapes: SceneGraph's normal is NaN
+                n = self._touching_normal(query, pair)
             if is_left[ra]:  # A on the left arm: n̂ (from B to A) already points to the left
-                rows_l.append(ra)
-                rows_r.append(rb)
-                normals.append(pair.nhat_BA_W)
-                points.append(pair.p_ACa)
-                X = pose_of.get(ra)
-                if X is None:
-                    X = pose_of[ra] = query.GetPoseInWorld(id_a).GetAsMatrix34()
+                gid, p, r_l, r_r = pair.id_A, pair.p_ACa, ra, rb
             else:
-                rows_l.append(rb)
-                rows_r.append(ra)
-                normals.append(-pair.nhat_BA_W)
-                points.append(pair.p_BCb)
-                X = pose_of.get(rb)
-                if X is None:
-                    X = pose_of[rb] = query.GetPoseInWorld(id_b).GetAsMatrix34()
-            poses.append(X)
-        n_l = np.array(normals)
-        if math.isnan(n_l.sum()):  # touching shapes: SceneGraph's normal is NaN
-            for j, i in enumerate(keep):
-                if math.isnan(n_l[j].sum()):
-                    n_l[j] = (1.0 if is_left[row[pairs[i].id_A]] else -1.0) * self._touching_normal(query, pairs[i])
-        X = np.array(poses)
-        p_l = (X[:, :, :3] @ np.array(points)[:, :, None])[:, :, 0] + X[:, :, 3]
-        p_r = p_l - np.array(kept)[:, None] * n_l  # p_left = p_right + distance · n̂
-        return d_min, kept, weights, np.array(rows_l + rows_r), n_l, p_l, p_r
-
-    def _nearby_pairs(self, query):
-        """The left-vs-right pairs (and distances) this law needs: the d + p1 query's answer, asked
-        at the tight bound first (see _pairs_scene_graph)."""
-        hint = self._hint + HINT_MARGIN
-        if hint + self._band < self._bound:
-            pairs, dist = self._query(query, hint + self._band)
-            if dist and min(dist) <= hint:
-                return pairs, dist
-        return self._query(query, self._bound)
-
-    def _query(self, query, max_distance):
-        """SceneGraph's pairs within max_distance and their distances, left-vs-right only."""
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance)
-        if self._foreign:  # geometry on neither arm (a torso, a table): each arm is the other's obstacle
-            row = self._row
-            pairs = [p for p in pairs if p.id_A in row and p.id_B in row]
-        return pairs, [p.distance for p in pairs]
-
-    def _pairs_numpy(self):
-        """The paper's segment distance (Section 3.1) over every left-right capsule pair at once
-        (`systems.capsule_distance.all_pairs_closest`, no Python per pair); the capsules (end points
-        in their body frames, radii) are read from SceneGraph once. The witnesses are put on the
-        capsules' surfaces, r along n̂ from the axes' closest points, as SceneGraph reports them."""
-        caps = self._capsules
-        plant, ctx, W = self._plant, self._ctx, self._world
-        ends = np.array([plant.CalcPointsPositions(ctx, frame, P_B, W).T for frame, P_B in caps["ends"]])
-        nl = caps["n_left"]
-        axis, k1, k2, u, v = all_pairs_closest(ends[:nl], ends[nl:])
-        signed = (axis - caps["r_pair"]).ravel().tolist()
-        bound = self._bound
-        inside = [i for i, d_i in enumerate(signed) if d_i <= bound]
-        if not inside:
-            return math.inf, [], [], None, None, None, None
-        dist = [signed[i] for i in inside]
-        d_min, keep, weights = self._select(dist)
-        flat = [inside[i] for i in keep]
-        nr = len(caps["ends"]) - nl
-        i, j = np.divmod(np.array(flat), nr)
-        M = ends[i, 0] + k1.ravel()[flat][:, None] * u[i]
-        N = ends[nl + j, 0] + k2.ravel()[flat][:, None] * v[j]
-        MN = M - N
-        nn = axis.ravel()[flat]
-        if nn.min() > 1e-12:
-            n_l = MN / nn[:, None]
-        else:  # coincident axes: any direction
-            n_l = np.where((nn > 1e-12)[:, None], MN / np.maximum(nn, 1e-12)[:, None], [0.0, 0.0, 1.0])
-        rows = caps["rows"]
-        return (d_min, [dist[k] for k in keep], weights, np.concatenate(([0, 1], rows[i], rows[nl + j])),
-                n_l, M - caps["r"][i][:, None] * n_l, N + caps["r"][nl + j][:, None] * n_l)
-
-    def use_numpy_distance(self, inspector) -> None:
-        """Switch to the numpy backend; every collision geometry of the arms must be a Capsule."""
-        from pydrake.geometry import Capsule
-        if self._row is None:
-            self.bind_geometry(inspector)
-        per_arm = ([], [])
-        for gid, row in self._row.items():
-            body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-            shape = inspector.GetShape(gid)
-            if not isinstance(shape, Capsule):
-                raise ValueError(f"numpy distance backend needs capsules, {inspector.GetName(gid)} is not one")
-            X_BG = inspector.GetPoseInFrame(gid)
-            half = 0.5 * shape.length()
-            P_B = np.column_stack([X_BG.multiply([0.0, 0.0, -half]), X_BG.multiply([0.0, 0.0, half])])
-            per_arm[self._body_to_arm[body.index()]].append((body.body_frame(), P_B, shape.radius(), row))
-        left, right = per_arm
-        r_l = np.array([c[2] for c in left])
-        r_r = np.array([c[2] for c in right])
-        self._capsules = {"ends": [(f, P) for f, P, _, _ in left + right], "n_left": len(left),
-                          "rows": np.array([c[3] for c in left + right], dtype=np.intp),
-                          "r": np.r_[r_l, r_r], "r_pair": r_l[:, None] + r_r[None, :]}
-        self._backend = "numpy"
+                gid, p, r_l, r_r, n = pair.id_B, pair.p_BCb, rb, ra, -n
+            X = pose_of.get(gid)
+            if X is None:
+                X = pose_of[gid] = query.GetPoseInWorld(gid)
+            dist.append(pair.distance)
+            n_l.append(n)
+            p_l.append(X.multiply(p))
+            row_l.append(r_l)
+            row_r.append(r_r)
+        m = len(dist)
+        dist, n_l, p_l = np.array(dist, dtype=float), np.array(n_l, dtype=float).reshape(m, 3), np.array(p_l).reshape(m, 3)
+        p_r = p_l - dist[:, None] * n_l  # p_left = p_right + distance · n̂
+        return (p_E, J_E, dist, n_l, p_l, p_r, np.array(row_l, dtype=np.int64), np.array(row_r, dtype=np.int64))
 
     def _touching_normal(self, query, pair) -> np.ndarray:
         """Touching shapes give a NaN normal: use the line between the geometries' origins (B to A)."""
@@ -445,20 +263,13 @@ class ApfLawBase(LeafSystem):
         return n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])
 
     # -- the law (subclasses) ---------------------------------------------------------------------
-    def _attraction_gain(self, en: float) -> float:
-        """g with v_att = g·e for an end-effector ‖e‖ = en from its goal."""
+    def _law(self, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel):
+        """The compiled law: q̇ (nv,) from the step's geometry; writes the telemetry row."""
         raise NotImplementedError
 
-    def _repulsion_coefficients(self, en: float) -> tuple[float, float]:
-        """(c1, c2) of the repulsion speed a (c1/ρ² + c2 a), a = 1/ρ − 1/p1, of an arm en from its goal."""
+    def _compiled_law(self, q, goals, chain, max_distance, mask, prm, tel):
+        """The same law on the compiled path's geometry (`kernels.*_compiled`), in one call."""
         raise NotImplementedError
 
-    def _map(self, J, V) -> np.ndarray:
-        """Σ over rows of the joint velocities of Cartesian speeds V (M, 3) at Jacobians J (M, 3, nv)."""
-        raise NotImplementedError
-
-    def _finish(self, k, qd, en, repulsing, context):
-        """Final joint velocity of arm k and its telemetry mode."""
-        if en < self._tol:
-            return qd, MODE_REACHED
-        return qd, MODE_REPULSING if repulsing else MODE_FREE
+    def _finish(self, context, qd, tel) -> None:
+        """Change q̇ in place after the law (Algorithm 1 for VP-APF); nothing by default."""

@@ -21,12 +21,12 @@ def _check(obj, prefix: str, nonneg: tuple[str, ...], positive: tuple[str, ...])
             raise ValueError(f"{prefix}.{f.name} must be non-negative, got {x}")
 
 
-BACKENDS = ("scene_graph", "numpy")
+BACKENDS = ("auto", "compiled", "scene_graph")
 
 
 def _check_backend(obj, prefix: str) -> None:
-    if obj.distance_backend not in BACKENDS:
-        raise ValueError(f"{prefix}.distance_backend must be one of {', '.join(BACKENDS)}, got {obj.distance_backend!r}")
+    if obj.backend not in BACKENDS:
+        raise ValueError(f"{prefix}.backend must be one of {', '.join(BACKENDS)}, got {obj.backend!r}")
 
 
 @dataclass
@@ -54,8 +54,10 @@ class VpApfParams:
             (continuous when the closest pair switches links). .inf: every pair inside p1, weight 1
             (each link's closest point, as Figure 4 draws several; smoothest, costliest). 0: the single
             closest pair, Eq 19's p_j, literally (its switches make the command jump).
-        distance_backend: `scene_graph` (SceneGraph's signed distances, the default) or `numpy` (the
-            paper's segment distance of Section 3.1 over all capsule pairs at once); see README.
+        backend: where a step's geometry comes from: `compiled` (each arm's serial chain and capsules,
+            read from the plant once, Section 3.1's segment distance, in compiled code), `scene_graph`
+            (SceneGraph's signed distances and the plant's Jacobians, any robot) or `auto` (the
+            default: compiled where the robot allows it); the law is the same (README).
     """
 
     zeta: float = 6.0
@@ -69,7 +71,7 @@ class VpApfParams:
     disturbance_speed: float = 0.2
     clearance_floor: float = 0.002
     pair_band: float = 0.02
-    distance_backend: str = "scene_graph"
+    backend: str = "auto"
 
     def validate(self, prefix: str = "vp_apf") -> None:
         _check_backend(self, prefix)
@@ -87,7 +89,7 @@ class TApfParams:
         p1: d_0 [m], influence distance of the repulsion, measured on the clearance ρ (Eq 11).
         transpose_gain: k [rad²/m²], q̇ = k (J_Eᵀ F_a + J_mᵀ F_r).
         clearance_floor: [m], smallest ρ used in Eq 12.
-        pair_band, distance_backend: as for VP-APF.
+        pair_band, backend: as for VP-APF.
     """
 
     zeta: float = 6.0
@@ -96,7 +98,7 @@ class TApfParams:
     transpose_gain: float = 1.0
     clearance_floor: float = 0.002
     pair_band: float = 0.02
-    distance_backend: str = "scene_graph"
+    backend: str = "auto"
 
     def validate(self, prefix: str = "t_apf") -> None:
         _check_backend(self, prefix)

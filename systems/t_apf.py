@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from systems import kernels
 from systems.apf_common import ApfLawBase
 from systems.apf_params import TApfParams
 
@@ -22,14 +23,7 @@ class TApfController(ApfLawBase):
                  params: TApfParams):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         pair_band=params.pair_band, clearance_floor=params.clearance_floor)
-        self._params = params
-
-    def _attraction_gain(self, en):
-        return self._params.zeta                                           # Eq 10: F_a = ζ e
-
-    def _repulsion_coefficients(self, en):
-        return self._params.eta, 0.0                                       # Eq 12: η (1/ρ − 1/p1)/ρ²
-
-    def _map(self, J, F):
-        return self._params.transpose_gain * (F.ravel() @ J.reshape(-1, J.shape[2]))  # Σ J_Eᵀ F_a + J_mᵀ F_r (Eq 14)
+                         backend=params.backend)
+        self._law, self._compiled_law = kernels.t_apf_law, kernels.t_apf_compiled  # Eq 9–14, systems/kernels.py
+        self._params = np.array([params.zeta, params.eta, params.p1, params.transpose_gain, params.clearance_floor,
+                                 params.pair_band, self._d, self._tol])

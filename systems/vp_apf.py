@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from systems.apf_common import MODE_DISTURBED, ApfLawBase
+from systems import kernels
+from systems.apf_common import GOAL_ERROR_COLUMNS, MODE_COLUMNS, MODE_DISTURBED, ApfLawBase
 from systems.apf_params import VpApfParams
 
 
@@ -31,56 +32,34 @@ class VpApfController(ApfLawBase):
       Algorithm 1: if ‖q̇‖ < stall_speed while ‖e‖ ≥ goal tolerance, add a random joint speed of size
                  `disturbance_speed` to joints 1–3 (seeded: the same seed gives the same run).
 
-    The desired state integrates q̇ (limited to the joint velocity limits, direction kept, then to
-    the position limits) at the control period. See `ApfLawBase` for ports and state.
+    The law is `kernels.vp_apf_law` (compiled); Algorithm 1 is `_finish`. The desired state integrates
+    q̇ (limited to the joint velocity limits, direction kept, then to the position limits) at the
+    control period. See `ApfLawBase` for ports, state and the geometry backends.
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
                  params: VpApfParams, seed: int = 0):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         pair_band=params.pair_band, clearance_floor=params.clearance_floor)
-        self._params = params
+                         backend=params.backend)
+        self._P = params
         self._seed = int(seed)
-        self._l2 = params.damping ** 2
+        self._law, self._compiled_law = kernels.vp_apf_law, kernels.vp_apf_compiled  # Eq 18–23, systems/kernels.py
+        self._params = np.array([params.zeta, params.p0, params.eta, params.n, params.p1, params.goal_factor_cap,
+                                 params.damping, params.clearance_floor, params.pair_band, self._d, self._tol])
+        self._first_three = [a.v_indices[:3] for a in self._arms]
 
-    def _attraction_gain(self, en):
-        P = self._params
-        return P.zeta if en < P.p0 else P.zeta * P.p0 / en                # Eq 18, saturated: v_att = gain·e
+    def _finish(self, context, qd, tel):
+        if self._P.disturbance_speed <= 0.0:
+            return
+        for k in range(2):
+            if tel[GOAL_ERROR_COLUMNS[k]] >= self._tol and kernels.stalled(qd, self._arm_of_v, k, self._P.stall_speed):
+                self._disturb(context, qd, tel, k)
 
-    def _repulsion_coefficients(self, en):
-        # Eq 20 as v_rep1 + v_rep2 = a (c1/ρ² + c2 a), a = 1/ρ − 1/p1, with the goal distance
-        # g = min(‖e‖, cap) (Algorithm 2: lf0 = min(‖e‖, p0)): c1 = η gⁿ, c2 = (n/2) η gⁿ⁻¹.
-        P = self._params
-        g = min(en, P.goal_factor_cap)
-        return P.eta * g ** P.n, (0.5 * P.n * P.eta * g ** (P.n - 1.0) if g > 0.0 else 0.0)
-
-    def _map(self, J, V):
-        # Eq 21–23: Σ_rows J⁺ v with J⁺ v = Jᵀ (J Jᵀ + λ² I)⁻¹ v (as `damped_pinv_apply`); each 3×3
-        # system in closed form on Python floats (adjugate over determinant; J Jᵀ + λ² I is symmetric
-        # positive definite, det ≥ λ⁶): for a step's 2–20 rows cheaper than numpy.linalg.solve in the
-        # closed loop (measured), then one product for the sum.
-        l2 = self._l2
-        y = []
-        for ((a, b, c), (_, d, e), (_, _, f)), (v0, v1, v2) in zip((J @ J.transpose(0, 2, 1)).tolist(), V.tolist()):
-            a += l2
-            d += l2
-            f += l2
-            c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-            c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
-            det = a * c00 + b * c01 + c * c02
-            y += ((c00 * v0 + c01 * v1 + c02 * v2) / det, (c01 * v0 + c11 * v1 + c12 * v2) / det,
-                  (c02 * v0 + c12 * v1 + c22 * v2) / det)
-        return np.array(y) @ J.reshape(-1, J.shape[2])
-
-    def _finish(self, k, qd, en, repulsing, context):
-        P = self._params
-        if en >= self._tol and P.disturbance_speed > 0 and qd @ qd < P.stall_speed * P.stall_speed:
-            # Algorithm 1, step 6: escape a local minimum with a random disturbance on joints 1–3,
-            # drawn from (seed, step, arm) so that a run is reproducible.
-            step = int(round(context.get_time() / self._dt))
-            u = np.random.default_rng((self._seed, step, k)).normal(size=3)
-            qd = qd.copy()
-            qd[:3] += P.disturbance_speed * u / np.linalg.norm(u)
-            return qd, MODE_DISTURBED
-        return super()._finish(k, qd, en, repulsing, context)
+    def _disturb(self, context, qd, tel, k) -> None:
+        """Algorithm 1, step 6: escape a local minimum with a random disturbance on arm k's joints
+        1–3, drawn from (seed, step, arm) so that a run is reproducible."""
+        step = int(round(context.get_time() / self._dt))
+        u = np.random.default_rng((self._seed, step, k)).normal(size=3)
+        qd[self._first_three[k]] += self._P.disturbance_speed * u / np.linalg.norm(u)
+        tel[MODE_COLUMNS[k]] = MODE_DISTURBED

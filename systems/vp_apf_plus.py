@@ -49,27 +49,14 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector
 
-from systems.apf_common import _KV, ApfLawBase
+from systems import kernels, kernels_plus
+from systems.apf_common import MODE_COLUMNS, MODE_DISTURBED
 from systems.apf_params import VpApfPlusParams
+from systems.kernels_plus import CLOSE, FLAG, MEMORY, REPLANS, SPEED, TIMER, YIELD_T0, YIELDED, YIELDING, S  # noqa: F401
 from systems.vp_apf import VpApfController
 
-# plan_status / memory layout (discrete state).
-S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED = range(9)
-MEMORY = 9  # then the circulation axes, 3 per (left row, right row) pair
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
-
-
-def _inverse_3x3(A):
-    """A⁻¹ of a symmetric 3×3 matrix by its adjugate (on floats: cheaper than numpy's solve for one
-    3×3 system), or None where A is near singular (det ≤ 1e-9 · trace³)."""
-    (a, b, c), (_, d, e), (_, _, f) = A.tolist()
-    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
-    det = a * c00 + b * c01 + c * c02
-    if not det > 1e-9 * (a + d + f) ** 3:
-        return None
-    return np.array(((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))) / det
 
 
 @dataclass(frozen=True)
@@ -91,6 +78,11 @@ class Plan:
     conflict: bool
     kind: str
 
+    flags: np.ndarray = None  # (a goal posture was found, the yielding arm or −1, conflict): the compiled law's
+
+    def __post_init__(self):
+        object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
+
 
 class VpApfPlusController(VpApfController):
     """See module docstring.
@@ -106,10 +98,15 @@ class VpApfPlusController(VpApfController):
         self._planner = planner
         self._q0 = np.asarray(q0, dtype=float)
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
-        self._blocks = [(c, c) if isinstance(c, slice) else np.ix_(c, c) for c in self._cols]
         n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
                          for a in arms for b in a.body_indices)
         self._n_rows = n_rows
+        P = params
+        self._params = np.r_[self._params, [
+            P.posture_gain, P.track_error, P.path_acceleration, P.critical_clearance, P.limit_band, P.limit_gain,
+            P.circulation, P.watchdog_speed, P.watchdog_time, P.stall_speed, P.disturbance_speed, self._dt,
+            float(P.goal_posture), float(P.null_space), float(P.watchdog), P.damper_rate]]
+        self._no_disturbance = np.zeros(self._nv)
         memory = np.zeros(MEMORY + 3 * n_rows * n_rows)
         memory[[YIELDING, YIELDED]] = -1.0
         self._mem_index = self.DeclareDiscreteState(BasicVector(memory))
@@ -123,7 +120,7 @@ class VpApfPlusController(VpApfController):
         super().bind_geometry(inspector)
         # A witness is on the end-effector's link when every joint of its arm moves it (the link
         # the end-effector frame is welded to).
-        mask = self._mask[:, 0, :]
+        mask = self._mask
         self._on_ee = np.array([True, True] + [mask[r].sum() >= len(self._arms[0].v_indices)
                                                 for r in range(2, len(mask))], dtype=bool)
 
@@ -232,9 +229,6 @@ class VpApfPlusController(VpApfController):
         kind = "rrt" if len(path) > 3 else ("straight" if len(path) == 2 else "arm_by_arm")
         return self._timed(path, targets, goals, yielding, conflict, kind)
 
-    def _goals_now(self, context) -> np.ndarray:
-        return self._goal_port.Eval(context).reshape(2, 3) if self._goal_port.HasValue(context) else self._goals
-
     def _initialize(self, context, state):
         q = self._state_port.Eval(context)[:self._nq]
         plan = self._make_plan(q, self._goals_now(context), attempt=0)
@@ -275,220 +269,32 @@ class VpApfPlusController(VpApfController):
             mem[YIELD_T0] = t
 
     # -- the update -------------------------------------------------------------------------------
-    def _null_space(self, J_E) -> np.ndarray:
-        """(nv, nv) block-diagonal projector onto the null space of both end-effectors' position tasks:
-        N_k = I − J_kᵀ (J_k J_kᵀ)⁻¹ J_k on arm k's joints (the exact pseudo-inverse); where J_k J_kᵀ is
-        near singular (a stretched arm), from J_k's SVD instead."""
-        N = np.eye(self._nv)
-        for k, c in enumerate(self._cols):
-            J = J_E[k, 3:, c]
-            inv = _inverse_3x3(J @ J.T)
-            if inv is not None:
-                block = J.T @ (inv @ J)
-            else:
-                _, sv, Vt = np.linalg.svd(J)
-                V = Vt[:int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))]
-                block = V.T @ V
-            N[self._blocks[k]] -= block
-        return N
-
-    def _limits(self, q, q_ref) -> np.ndarray:
-        """Joint-limit avoidance speed: limit_gain × depth inside the limit band, away from the limit;
-        the band is narrowed to the reference posture's own distance to the limit (a goal posture
-        near a limit is not fought)."""
-        P = self._P
-        if P.limit_gain == 0.0 or P.limit_band == 0.0:
-            return np.zeros(self._nv)
-        band_lo = np.minimum(P.limit_band, np.maximum(q_ref - self._q_lower, 0.0))
-        band_hi = np.minimum(P.limit_band, np.maximum(self._q_upper - q_ref, 0.0))
-        lo = np.maximum(0.0, band_lo - (q - self._q_lower))
-        hi = np.maximum(0.0, band_hi - (self._q_upper - q))
-        return P.limit_gain * (lo - hi)
-
-    def _joint_velocity(self, J_E, J_w, V_att, V_w, beta, posture, qd_ff, free):
-        """Eq 21–23 with the null-space terms: q̇ = q̇_ff + Σ J_E⁺ v_att + N (posture + limits)
-        + Σ_witnesses [β (J_m N)⁺ + (1 − β) J_m⁺] v_w, the joints outside `free` (None: all) taken
-        out of every Jacobian and term."""
-        if free is not None:
-            J_E = J_E * free
-            J_w = None if J_w is None else J_w * free
-            posture = posture * free
-            qd_ff = None if qd_ff is None else qd_ff * free
-        P = self._P
-        N = self._null_space(J_E) if P.null_space else None
-        qd = np.zeros(self._nv) if qd_ff is None else qd_ff.copy()
-        qd += posture if N is None else N @ posture
-        J_rows, V_rows = J_E[:, 3:], V_att
-        if J_w is not None:
-            if beta is None:
-                J_rows, V_rows = np.concatenate((J_rows, J_w)), np.concatenate((V_rows, V_w))
-            else:
-                full, null = beta < 1.0, beta > 0.0
-                J_rows = np.concatenate((J_rows, J_w[full], J_w[null] @ N))
-                V_rows = np.concatenate((V_rows, (1.0 - beta[full])[:, None] * V_w[full],
-                                         beta[null][:, None] * V_w[null]))
-        return qd + self._map(J_rows, V_rows)                      # Eq 21–23, damped inverses
-
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
-        P = self._P
-        x = self._state_port.Eval(context)
-        query = self._query_port.Eval(context)
+        q = self._state_port.Eval(context)[:self._nq]
         plan = context.get_abstract_state(self._plan_index).get_value()
-        mem_old = context.get_discrete_state(self._mem_index).get_value()
-        mem = discrete_state.get_mutable_value(self._mem_index)
-        q = x[:self._nq]
-        q_des = context.get_discrete_state(self._desired_index).get_value()[:self._nq]
-        dt = self._dt
-
-        # The reference along the plan, and its progress.
-        s, K = mem_old[S], len(plan.W)
-        if K > 1 and s < K - 1:
-            i = int(s)
-            f = s - i
-            q_ref = plan.W[i] + f * (plan.W[i + 1] - plan.W[i])
-            p_ref = plan.E[i] + f * (plan.E[i + 1] - plan.E[i])
-            gate = max(0.0, 1.0 - np.abs(q_ref - q_des).max() / P.track_error)
-            # The reference's joint speed, within the path's acceleration: ramped up from the last
-            # one, and down so that it can stop at the path's end (no velocity steps: no jerk).
-            step = plan.D[i] - plan.D[i + 1]  # this segment's largest joint step [rad]
-            speed = min(gate * step / plan.T[i], mem_old[SPEED] + P.path_acceleration * dt,
-                        math.sqrt(2.0 * P.path_acceleration * (plan.D[i] - f * step)))
-            mem[SPEED] = speed
-            s_dot = speed / max(step, 1e-12)
-            qd_ff = s_dot * (plan.W[i + 1] - plan.W[i])
-            mem[S] = min(s + s_dot * dt, K - 1)
+        desired = discrete_state.get_mutable_value(self._desired_index)
+        tel = discrete_state.get_mutable_value(self._telemetry_index)
+        if self._chains is not None:  # one compiled call: the chains' geometry, then the law
+            geometry, law = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
         else:
-            q_ref, p_ref, qd_ff = plan.W[-1], plan.targets, None
-            mem[SPEED] = 0.0
-        if K == 1 or s >= K - 1:
-            p_ref = plan.targets
-
-        plant, ctx, W, z3 = self._plant, self._ctx, self._world, self._zero3
-        ee_l, ee_r = self._ee
-        plant.SetPositions(ctx, q)
-        J_E = np.array((plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_l, z3, W, W),
-                        plant.CalcJacobianSpatialVelocity(ctx, _KV, ee_r, z3, W, W)))
-        p_E = np.concatenate((plant.CalcPointsPositions(ctx, ee_l, z3, W),
-                              plant.CalcPointsPositions(ctx, ee_r, z3, W)), axis=1).T
-        e = p_ref - p_E
-        en_ref = np.sqrt((e * e).sum(axis=1))
-        g = plan.targets - p_E
-        en = np.sqrt((g * g).sum(axis=1))  # to the final targets: Eq 15's goal distance
-        V_att = e * np.array([[self._attraction_gain(en_ref[0])], [self._attraction_gain(en_ref[1])]])
-
-        d_min, dist, weights, rows, n_l, p_l, p_r = self._pairs_scene_graph(query)
-        m = len(dist)
-        use_posture = P.goal_posture and plan.kind != "none"  # "none": no goal posture was found
-        posture = (P.posture_gain * (q_ref - q) if use_posture else np.zeros(self._nv)) + self._limits(q, q_ref)
-
-        # The repulsions (+ circulation) at the witnesses, and how much of each goes to the null space.
-        J_w = V_w = beta = None
-        if m:
-            Jw = self._row_jacobians(J_E, p_E, rows, p_l, p_r)
-            J_w = Jw[2:]
-            s_l, s_r = self._repulsion_speeds(dist, weights, en[0], en[1])
-            V_w = np.concatenate((np.array(s_l)[:, None] * n_l, np.array(s_r)[:, None] * n_l))  # left, right
-            if P.circulation > 0.0:
-                mem[MEMORY:] = self._circulate(V_w, mem_old[MEMORY:], rows, n_l, s_l, s_r, V_att, m)
-            elif mem_old[MEMORY:].any():
-                mem[MEMORY:] = 0.0
-            if P.null_space:
-                rho = np.asarray(dist) - self._d
-                beta = np.minimum(np.maximum(rho, 0.0) * (1.0 / max(P.critical_clearance, 1e-12)), 1.0)
-                beta = np.concatenate((beta, beta))
-                beta[self._on_ee[rows[2:]]] = 0.0
-            V_l, V_r = V_w[:m], V_w[m:]
-        elif mem_old[MEMORY:].any():
-            mem[MEMORY:] = 0.0
-        qd = self._joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, None)
-        # A joint at its limit that the command pushes further is taken out of every task and the
-        # rest re-solved (saturation in the null space, Flacco, De Luca & Khatib 2012): else the
-        # clamp at the limit eats the end-effector's motion and the arm stalls short of its goal.
-        locked = ((q_des <= self._q_lower + 1e-9) & (qd < 0.0)) | ((q_des >= self._q_upper - 1e-9) & (qd > 0.0))
-        if locked.any():
-            qd = self._joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, ~locked)
-
-        # Watchdog (undisturbed command), then Algorithm 1's disturbance as in VP-APF.
-        c_l, c_r = self._cols
-        slow = max(qd[c_l] @ qd[c_l], qd[c_r] @ qd[c_r]) < P.watchdog_speed ** 2
-        # Away from the targets; on conflicting goals only the leader's counts (the follower stops
-        # where d allows, which is the end of the task, not a deadlock).
-        away = (en[1 - plan.yielding] if plan.conflict and plan.yielding >= 0 else en.max()) >= self._tol
-        close = m > 0 and d_min - self._d < self._p1
-        mem[TIMER] = mem_old[TIMER] + dt if (slow and away) else 0.0
-        mem[CLOSE] = float(close)
-        mem[FLAG] = 1.0 if (P.watchdog and mem[TIMER] >= P.watchdog_time) else mem_old[FLAG]
-        modes = []
-        # Algorithm 1's disturbance only once the path is done: an arm that waits for its turn on
-        # the path is slow on purpose.
-        finish = super()._finish if qd_ff is None else ApfLawBase._finish.__get__(self)
-        for k, c in enumerate(self._cols):
-            qk, mode = finish(k, qd[c], en[k], m > 0, context)
-            qd[c] = qk
-            modes.append(mode)
-        if m and P.damper_rate > 0.0:
-            qd = self._damp(qd, Jw, n_l, dist, m)
-        self._command(discrete_state, qd)
-
-        tel = [d_min, d_min - self._d]
-        if m:
-            i = dist.index(d_min)
-            tel += p_l[i].tolist() + p_r[i].tolist() + V_att.ravel().tolist() + V_l[i].tolist() + V_r[i].tolist()
-        else:
-            tel += [0.0] * 6 + V_att.ravel().tolist() + [0.0] * 6
-        tel += [modes[0], modes[1], en[0], en[1], m]
-        discrete_state.get_mutable_value(self._telemetry_index)[:] = tel
+            geometry, law = self._geometry(context, q), kernels_plus.vp_apf_plus_law
+        args = (q, desired[:self._nq], *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D,
+                plan.targets, plan.flags, context.get_discrete_state(self._mem_index).get_value(),
+                discrete_state.get_mutable_value(self._mem_index), self._params, self._q_lower, self._q_upper,
+                self._arm_of_v)
+        qd, *stalled = law(*args, self._no_disturbance, tel)
+        if any(stalled):
+            # Algorithm 1 (as VP-APF) for the stalled arms; the law is a function of its inputs, so it
+            # is simply asked again with the disturbance.
+            u = np.zeros(self._nv)
+            for k in np.flatnonzero(stalled):
+                self._disturb(context, u, tel, k)
+            qd, *_ = law(*args, u, tel)
+            for k in np.flatnonzero(stalled):
+                tel[MODE_COLUMNS[k]] = MODE_DISTURBED
+        kernels.command(desired, qd, self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt, self._nq)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
-
-    def _circulate(self, V_w, axes_old, rows, n_l, s_l, s_r, V_att, m):
-        """Add the circulation speeds to the witness rows V_w (left then right) in place; returns the
-        new axis memory: each pair in range keeps the axis it was given when it came into range."""
-        P = self._P
-        axes = axes_old.reshape(self._n_rows, self._n_rows, 3)
-        new_axes = np.zeros_like(axes)
-        for j in range(m):
-            rl, rr = rows[2 + j], rows[2 + m + j]
-            a = axes[rl, rr]
-            if not a.any():
-                a = self._circulation_axis(n_l[j], V_att[0] - V_att[1])
-            new_axes[rl, rr] = a
-            t_hat = np.cross(a, n_l[j])
-            nt = np.linalg.norm(t_hat)
-            if nt > 1e-9:
-                t_hat /= nt
-                V_w[j] += P.circulation * abs(s_l[j]) * t_hat
-                V_w[m + j] -= P.circulation * abs(s_r[j]) * t_hat
-        return new_axes.ravel()
-
-    def _damp(self, qd, Jw, n_l, dist, m, passes: int = 3):
-        """The velocity damper: for each repelling pair, ḋ = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ, with
-        ρ = max(d_i − d, 0); a violated row is met by the least-norm change of q̇ along its
-        gradient, over a few passes (the rows are few and nearly independent)."""
-        G = np.einsum("jk,jkn->jn", n_l, Jw[2:2 + m] - Jw[2 + m:2 + 2 * m])  # ∂d_i/∂q, (m, nv)
-        bound = -self._P.damper_rate * np.maximum(np.asarray(dist) - self._d, 0.0)
-        if (G @ qd >= bound).all():
-            return qd
-        for _ in range(passes):
-            rate = G @ qd
-            worst = int(np.argmin(rate - bound))
-            if rate[worst] >= bound[worst] - 1e-12:
-                break
-            g = G[worst]
-            qd = qd + g * ((bound[worst] - rate[worst]) / max(g @ g, 1e-12))
-        return qd
-
-    @staticmethod
-    def _circulation_axis(n_hat, v_rel) -> np.ndarray:
-        """The rotation axis a = n̂ × t̂₀ of a pair's circulation, t̂₀ the part of the nominal relative
-        motion (left minus right attraction) perpendicular to n̂; head-on, the world z axis's
-        right-hand turn about n̂ (then x)."""
-        t = v_rel - (v_rel @ n_hat) * n_hat
-        if np.linalg.norm(t) < 1e-6:
-            ref = np.array([0.0, 0.0, 1.0]) if abs(n_hat[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-            t = np.cross(ref, n_hat)
-        a = np.cross(n_hat, t)
-        return a / np.linalg.norm(a)
 
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans and

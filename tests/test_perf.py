@@ -9,18 +9,18 @@ class TestPerf(unittest.TestCase):
     def test_result_has_every_method_and_target(self):
         r = perf.run_perf(repeat=1, progress=False)
         self.assertEqual(set(r["methods"]), set(perf.RUNS))
-        self.assertEqual(set(r["targets"]), {"vp_apf_step_median_us", "vp_apf_step_p99_us", "wall_vp_apf_over_hold",
-                                             "step_vp_apf_over_diffik_qp", "step_t_apf_over_vp_apf",
-                                             "step_vp_apf_plus_over_vp_apf"})
+        self.assertEqual(set(r["targets"]), {f"{m}_step_{s}_us" for m in ("vp_apf", "t_apf", "vp_apf_plus")
+                                             for s in ("median", "p99")}
+                         | {"wall_vp_apf_over_replay", "step_vp_apf_over_diffik_qp", "step_vp_apf_plus_over_vp_apf"})
         for t in r["targets"].values():
             self.assertGreater(t["value"], 0.0)
             self.assertIsInstance(t["met"], bool)
         self.assertIn("| vp_apf |", perf.markdown(r))
         # The replay baseline follows vp_apf's own motion: the plant's share of the closed loop.
-        self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_replay",
+        self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_hold",
                                            "law_cost_per_update_us", "motion_cost_per_update_us",
                                            "floor_step_median_us"})
-        self.assertGreater(r["split"]["wall_vp_apf_over_replay"], 0.0)
+        self.assertGreater(r["split"]["wall_vp_apf_over_hold"], 0.0)
 
     def test_floor_instrument_follows_vp_apfs_motion(self):
         # The floor replays vp_apf's desired state: the same motion, hence the same distances.

@@ -160,7 +160,7 @@ class TestGeometryBinding(unittest.TestCase):
         # The shifted end-effector Jacobian (ApfLawBase) against CalcJacobianTranslationalVelocity at
         # the witness points themselves, for every arm body with a collision geometry.
         from pydrake.multibody.tree import JacobianWrtVariable
-        from systems.apf_common import _SKEW
+        from systems.apf_common import _cross_matrix
         sim = build_simulation(load_scenario("paper"))
         law, plant = sim.controller, sim.station.plant
         ctx = plant.CreateDefaultContext()
@@ -178,7 +178,7 @@ class TestGeometryBinding(unittest.TestCase):
                         continue
                     p_B = rng.uniform(-0.1, 0.1, 3)
                     p_W = plant.CalcPointsPositions(ctx, body.body_frame(), p_B, W)[:, 0]
-                    J = (J_E[3:] - ((p_W - p_E) @ _SKEW).reshape(3, 3) @ J_E[:3]) * law._mask[row]
+                    J = (J_E[3:] - _cross_matrix(p_W - p_E) @ J_E[:3]) * law._mask[row]
                     J_drake = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, body.body_frame(),
                                                                       p_B, W, W)
                     np.testing.assert_allclose(J, J_drake, atol=1e-12)
@@ -258,13 +258,14 @@ class TestClosedLoop(unittest.TestCase):
 
 
 class TestDistanceBackends(unittest.TestCase):
-    """The numpy backend (Section 3.1's segment distance over all capsule pairs) against SceneGraph's."""
+    """The compiled backend (the chains' kinematics, Section 3.1's segment distance over all capsule
+    pairs) against SceneGraph's."""
 
     def test_same_closest_points_and_same_command(self):
         sims = {}
-        for backend in ("scene_graph", "numpy"):
+        for backend in ("scene_graph", "compiled"):
             sc = load_scenario("paper")
-            sc.vp_apf.distance_backend = backend
+            sc.vp_apf.backend = backend
             sc.vp_apf.pair_band = 0.0  # the single closest pair, so the telemetry shows its witnesses
             sc.vp_apf.disturbance_speed = 0.0
             sims[backend] = build_simulation(sc)
@@ -273,7 +274,7 @@ class TestDistanceBackends(unittest.TestCase):
         for _ in range(80):
             q = rng.uniform(-2.0, 2.0, 12)
             out = {b: step_at(s, q) for b, s in sims.items()}
-            d_sg, d_np = out["scene_graph"][1][T["distance"]], out["numpy"][1][T["distance"]]
+            d_sg, d_np = out["scene_graph"][1][T["distance"]], out["compiled"][1][T["distance"]]
             if not np.isfinite(d_sg):
                 self.assertFalse(np.isfinite(d_np) and d_np < 0.5 - 1e-3)  # both report nothing within d + p1
                 continue
@@ -284,13 +285,13 @@ class TestDistanceBackends(unittest.TestCase):
                 # Witness points: both on the capsules' surfaces (measured: within 3.5e-4 m).
                 for side in ("left", "right"):
                     p_sg = out["scene_graph"][1][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
-                    p_np = out["numpy"][1][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
+                    p_np = out["compiled"][1][[T[f"p_{side}_m_{c}"] for c in "xyz"]]
                     self.assertLess(np.linalg.norm(p_sg - p_np), 2e-3)
             if d_sg - 0.4 >= 0.02:
                 # The same joint velocities where the repulsion is not steep enough to amplify FCL's
                 # distance error (measured: within 4 % of the largest joint speed); a wrong sign,
                 # mask or row would differ by 100 %.
-                v_sg, v_np = out["scene_graph"][0][12:], out["numpy"][0][12:]
+                v_sg, v_np = out["scene_graph"][0][12:], out["compiled"][0][12:]
                 self.assertLess(np.abs(v_sg - v_np).max(), 0.1 * np.abs(v_sg).max() + 1e-9)
                 commands += 1
             compared += 1
@@ -299,7 +300,7 @@ class TestDistanceBackends(unittest.TestCase):
 
     def test_unknown_backend_is_rejected(self):
         sc = load_scenario("paper")
-        sc.vp_apf.distance_backend = "sphere"
+        sc.vp_apf.backend = "sphere"
         from diagrams.scenario import ScenarioError, validate
         with self.assertRaises(ScenarioError):
             validate(sc)
@@ -357,7 +358,10 @@ class TestAgainstPlainReference(unittest.TestCase):
         return out
 
     def test_matches_reference_on_random_configurations(self):
+        # The reference reads SceneGraph's pairs: the same geometry as the scene_graph backend, so the
+        # compiled law must match it to rounding (the compiled geometry: TestDistanceBackends).
         sc = load_scenario("paper")
+        sc.vp_apf.backend = "scene_graph"
         sc.vp_apf.disturbance_speed = 0.0
         sim = build_simulation(sc)
         rng = np.random.default_rng(21)

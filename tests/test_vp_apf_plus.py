@@ -8,7 +8,9 @@ import numpy as np
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
 from systems.apf_common import TELEMETRY, damped_pinv_apply
-from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING, VpApfPlusController
+from systems.kernels import witness_jacobian
+from systems.kernels_plus import circulation_axis, null_space_projector, velocity_damper
+from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING
 
 T = {name: i for i, name in enumerate(TELEMETRY)}
 
@@ -68,11 +70,11 @@ class TestCirculation(unittest.TestCase):
 
     def test_axis_is_perpendicular_to_the_normal(self):
         n = np.array([0.0, 1.0, 0.0])
-        a = VpApfPlusController._circulation_axis(n, np.array([0.3, 0.2, 0.0]))
+        a = circulation_axis(n, np.array([0.3, 0.2, 0.0]))
         self.assertAlmostEqual(a @ n, 0.0, delta=1e-12)
         self.assertAlmostEqual(np.linalg.norm(a), 1.0, delta=1e-12)
         # Head-on (relative motion along n̂): still a valid axis.
-        a = VpApfPlusController._circulation_axis(n, np.array([0.0, -0.5, 0.0]))
+        a = circulation_axis(n, np.array([0.0, -0.5, 0.0]))
         self.assertAlmostEqual(a @ n, 0.0, delta=1e-12)
 
 
@@ -89,7 +91,7 @@ class TestNullSpace(unittest.TestCase):
             plant.SetPositions(ctx, q)
             J_E = np.array([plant.CalcJacobianSpatialVelocity(ctx, _KV, a.ee_frame, np.zeros(3), W, W)
                             for a in sim.station.arms])
-            N = law._null_space(J_E)
+            N = null_space_projector(J_E, law._arm_of_v)
             link3 = plant.GetBodyByName("link3", sim.station.arms[0].instance).body_frame()
             J_m = plant.CalcJacobianTranslationalVelocity(ctx, _KV, link3, [0.1, 0.02, 0.0], W, W)
             v = rng.normal(size=3)
@@ -189,21 +191,29 @@ if __name__ == "__main__":
 
 class TestDamper(unittest.TestCase):
     def test_no_pair_closes_faster_than_its_bound(self):
-        sim = build_simulation(crossing())
-        law = sim.controller
         rng = np.random.default_rng(4)
+        d, rate = 0.1, 5.0
+        arm_cols = (slice(0, 6), slice(6, 12))
+        mask = np.zeros((4, 12))
+        mask[[0, 2], :6] = 1.0  # rows 0, 2 on the left arm, 1, 3 on the right one
+        mask[[1, 3], 6:] = 1.0
         for _ in range(20):
             m = 2
-            Jw = np.zeros((2 + 2 * m, 3, 12))
-            Jw[2:2 + m, :, :6] = rng.normal(size=(m, 3, 6))   # left witnesses move with the left joints
-            Jw[2 + m:, :, 6:] = rng.normal(size=(m, 3, 6))
+            J_E = np.zeros((2, 6, 12))
+            for k, c in enumerate(arm_cols):
+                J_E[k, :, c] = rng.normal(size=(6, 6))
+            p_E = rng.normal(size=(2, 3))
             n_l = rng.normal(size=(m, 3))
             n_l /= np.linalg.norm(n_l, axis=1, keepdims=True)
-            dist = [law._d + 0.01, law._d + 0.03]
+            p_l, p_r = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
+            dist = np.array([d + 0.01, d + 0.03])
+            rows_l, rows_r = np.array([2, 2]), np.array([3, 3])
             qd = rng.normal(size=12)
-            out = law._damp(qd, Jw, n_l, dist, m, passes=50)
-            G = np.einsum("jk,jkn->jn", n_l, Jw[2:2 + m] - Jw[2 + m:])
-            bound = -law._P.damper_rate * (np.array(dist) - law._d)
+            out = qd.copy()  # two pairs of one arm pair: strongly coupled rows, many passes to converge
+            velocity_damper(out, p_E, J_E, dist, n_l, p_l, p_r, rows_l, rows_r, mask, np.inf, d, rate, 2000)
+            G = np.array([n_l[i] @ (witness_jacobian(J_E, p_E, 0, p_l[i], mask[2])
+                                    - witness_jacobian(J_E, p_E, 1, p_r[i], mask[3])) for i in range(m)])
+            bound = -rate * (dist - d)
             self.assertTrue(np.all(G @ out >= bound - 1e-9), (G @ out, bound))
             if np.all(G @ qd >= bound):
                 np.testing.assert_array_equal(out, qd)  # an allowed command is not touched

@@ -1,0 +1,318 @@
+"""`vp_apf_plus`'s per-step arithmetic, compiled with numba (the law is described in
+`systems/vp_apf_plus.py`; the geometry contract in `systems/kernels.py`).
+
+One update is `vp_apf_plus_law` (the reference along the plan, Eq 18–23 with the null-space terms,
+the joint-limit locking, the watchdog's timers, the circulation axes, Algorithm 1's disturbance
+drawn by the caller, the velocity damper), then `kernels.command`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, damped_pinv, jit,
+                             repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
+                             vp_apf_attraction, vp_apf_coefficients, witness_jacobian)
+
+# plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
+S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED = range(9)
+MEMORY = 9
+
+
+@jit
+def path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error, acceleration, dt):
+    """The reference at progress s along the plan (W: waypoints, E: end-effector positions, T:
+    segment times, D: largest-joint distance left), and the progress's next value (in mem).
+
+    s advances at the segment's speed times the tracking gate (1 − e/track_error), e the largest
+    joint error of the commanded posture, within the path's acceleration: ramped up from the last
+    speed and down so that it can stop at the end (no velocity steps). Returns (q_ref, p_ref,
+    q̇_ff, on_path); at the end q_ref is the last waypoint, p_ref the targets and q̇_ff zero."""
+    s, K = mem_old[S], W.shape[0]
+    if K > 1 and s < K - 1:
+        i = int(s)
+        f = s - i
+        q_ref = W[i] + f * (W[i + 1] - W[i])
+        p_ref = E[i] + f * (E[i + 1] - E[i])
+        gate = max(0.0, 1.0 - np.abs(q_ref - q_des).max() / track_error)
+        step = D[i] - D[i + 1]  # this segment's largest joint step [rad]
+        speed = min(gate * step / T[i], mem_old[SPEED] + acceleration * dt,
+                    math.sqrt(max(2.0 * acceleration * (D[i] - f * step), 0.0)))
+        mem[SPEED] = speed
+        s_dot = speed / max(step, 1e-12)
+        mem[S] = min(s + s_dot * dt, K - 1.0)
+        return q_ref, p_ref, s_dot * (W[i + 1] - W[i]), True
+    mem[SPEED] = 0.0
+    return W[K - 1].copy(), targets.copy(), np.zeros(W.shape[1]), False
+
+
+@jit
+def _det3(A):
+    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]) - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
+
+
+@jit
+def null_space_projector(J_E, arm_of_v):
+    """(nv, nv) block-diagonal projector onto the null space of both end-effectors' position tasks:
+    N_k = I − J_k⁺ J_k on arm k's joints, J_k⁺ = J_kᵀ (J_k J_kᵀ)⁻¹ (the exact pseudo-inverse); where
+    J_k J_kᵀ is near singular (a stretched arm), from J_k's SVD instead."""
+    nv = J_E.shape[2]
+    N = np.eye(nv)
+    for k in range(2):
+        J = J_E[k, 3:]
+        A = np.zeros((3, 3))
+        for i in range(3):
+            for j in range(3):
+                for c in range(nv):
+                    A[i, j] += J[i, c] * J[j, c]
+        if _det3(A) > 1e-9 * (A[0, 0] + A[1, 1] + A[2, 2]) ** 3:
+            A_inv = np.zeros((3, 3))
+            for i in range(3):
+                e_i = np.zeros(3)
+                e_i[i] = 1.0
+                A_inv[:, i] = solve_spd(A, e_i)
+            for a in range(nv):
+                if arm_of_v[a] != k:
+                    continue
+                for b in range(nv):
+                    if arm_of_v[b] != k:
+                        continue
+                    s = 0.0
+                    for i in range(3):
+                        for j in range(3):
+                            s += J[i, a] * A_inv[i, j] * J[j, b]
+                    N[a, b] -= s                                  # N = I − Jᵀ (J Jᵀ)⁻¹ J
+        else:
+            cols = np.flatnonzero(arm_of_v == k)
+            _, sv, Vt = np.linalg.svd(np.ascontiguousarray(J[:, cols]))
+            rank = 0
+            for x in sv:
+                if x > 1e-9 * max(sv[0], 1e-300):
+                    rank += 1
+            block = Vt[:rank].T @ Vt[:rank]
+            for a in range(len(cols)):
+                for b in range(len(cols)):
+                    N[cols[a], cols[b]] -= block[a, b]
+    return N
+
+
+@jit
+def _mat_vec(A, x):
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            out[i] += A[i, j] * x[j]
+    return out
+
+
+@jit
+def _mat_mat(A, B):
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            if A[i, k] != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += A[i, k] * B[k, j]
+    return out
+
+
+@jit
+def limit_speed(q, q_ref, q_lower, q_upper, band, gain):
+    """Joint-limit avoidance: gain × depth inside the limit band, away from the limit; the band is
+    narrowed to the reference posture's own distance to the limit (a goal posture near a limit is
+    not fought)."""
+    out = np.zeros(len(q))
+    if gain == 0.0 or band == 0.0:
+        return out
+    for j in range(len(q)):
+        band_lo = min(band, max(q_ref[j] - q_lower[j], 0.0))
+        band_hi = min(band, max(q_upper[j] - q_ref[j], 0.0))
+        out[j] = gain * (max(0.0, band_lo - (q[j] - q_lower[j])) - max(0.0, band_hi - (q_upper[j] - q[j])))
+    return out
+
+
+@jit
+def joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping):
+    """Eq 21–23 with the null-space terms:
+         q̇ = q̇_ff + Σ_arms J_E⁺ v_att + N (posture + limits)
+              + Σ_witnesses [β (J_m N)⁺ + (1 − β) J_m⁺] v_w,
+    J⁺ the damped inverse (Eq 21–22); the joints outside `free` taken out of every Jacobian and term
+    (beta is ignored without the null space: every repulsion acts in full, as Eq 22)."""
+    nv = J_E.shape[2]
+    J_E = J_E * free
+    J_w = J_w * free
+    N = null_space_projector(J_E, arm_of_v) if null_space else np.eye(nv)
+    qd = qd_ff * free + _mat_vec(N, posture * free)
+    for k in range(2):
+        qd += damped_pinv(J_E[k, 3:], V_att[k], damping)                              # Eq 21
+    for r in range(J_w.shape[0]):
+        b = beta[r] if null_space else 0.0
+        if b < 1.0:
+            qd += damped_pinv(J_w[r], (1.0 - b) * V_w[r], damping)                     # Eq 22
+        if b > 0.0:
+            qd += damped_pinv(_mat_mat(J_w[r], N), b * V_w[r], damping)                # in the null space
+    return qd
+
+
+@jit
+def circulation_axis(n_hat, v_rel):
+    """The rotation axis a = n̂ × t̂₀ of a pair's circulation, t̂₀ the part of the nominal relative
+    motion (left minus right attraction) perpendicular to n̂; head-on, the world z axis's
+    right-hand turn about n̂ (then x)."""
+    t = v_rel - _dot(v_rel, n_hat) * n_hat
+    if _norm(t) < 1e-6:
+        ref = np.array((0.0, 0.0, 1.0)) if abs(n_hat[2]) < 0.9 else np.array((1.0, 0.0, 0.0))
+        t = np.cross(ref, n_hat)
+    a = np.cross(n_hat, t)
+    return a / _norm(a)
+
+
+@jit
+def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee,
+                    W, E, T, D, targets, plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel):
+    """One update of `vp_apf_plus` (systems/vp_apf_plus.py's docstring gives the equations).
+
+    plan_flags = (goal posture found, yielding arm or −1, conflict); prm: see VpApfPlusController;
+    u: Algorithm 1's disturbance (joint speeds, zero unless the caller drew one for a stalled arm),
+    added before the velocity damper. Returns (q̇, stalled_left, stalled_right): an arm is stalled
+    where the path is done, its disturbance is on, and it is slower than stall_speed away from its
+    target (the caller then draws u and calls again: every output is a function of the inputs)."""
+    (zeta, p0, eta, n, p1, cap, damping, floor, band, d, tol) = (prm[0], prm[1], prm[2], prm[3], prm[4], prm[5],
+                                                                 prm[6], prm[7], prm[8], prm[9], prm[10])
+    (posture_gain, track_error, acceleration, critical, limit_band, limit_gain, circulation, watchdog_speed,
+     watchdog_time, stall_speed, disturbance, dt) = (prm[11], prm[12], prm[13], prm[14], prm[15], prm[16],
+                                                     prm[17], prm[18], prm[19], prm[20], prm[21], prm[22])
+    use_goal_posture, null_space, watchdog, damper_rate = prm[23] > 0.0, prm[24] > 0.0, prm[25] > 0.0, prm[26]
+    has_posture, yielding, conflict = plan_flags[0] > 0, plan_flags[1], plan_flags[2] > 0
+    nv = J_E.shape[2]
+
+    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error,
+                                                  acceleration, dt)
+    v_att, en = np.zeros((2, 3)), np.zeros(2)
+    for k in range(2):
+        v_att[k] = vp_apf_attraction(p_ref[k] - p_E[k], zeta, p0)              # Eq 18, moving goal
+        en[k] = _norm(targets[k] - p_E[k])                                     # Eq 15's goal distance
+    posture = limit_speed(q, q_ref, q_lower, q_upper, limit_band, limit_gain)
+    if use_goal_posture and has_posture:
+        posture += posture_gain * (q_ref - q)
+
+    # The repulsions (+ circulation) at the kept pairs' witnesses (left rows, then right rows), and
+    # how much of each goes to the null space.
+    m, d_min, closest = 0, math.inf, -1
+    keep, weights = np.zeros(0, np.int64), np.zeros(0)
+    c1l = c2l = c1r = c2r = 0.0
+    if len(dist):
+        d_min, keep, weights = select_pairs(dist, band)
+        m = len(keep)
+    J_w, V_w, beta = np.zeros((2 * m, 3, nv)), np.zeros((2 * m, 3)), np.zeros(2 * m)
+    axes_old = mem_old[MEMORY:].reshape(-1, 3)
+    axes = mem[MEMORY:].reshape(-1, 3)
+    rows = int(math.sqrt(axes.shape[0]))
+    axes[:] = 0.0
+    if m:
+        c1l, c2l = vp_apf_coefficients(en[0], eta, n, cap)
+        c1r, c2r = vp_apf_coefficients(en[1], eta, n, cap)
+    for t in range(m):
+        i = keep[t]
+        if closest < 0 and dist[i] == d_min:
+            closest = t
+        s_l = repulsion_speed(dist[i] - d, weights[t], c1l, c2l, floor, p1)           # Eq 19–20
+        s_r = repulsion_speed(dist[i] - d, weights[t], c1r, c2r, floor, p1)
+        J_w[t] = witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]])
+        J_w[m + t] = witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]])
+        V_w[t], V_w[m + t] = s_l * n_l[i], -s_r * n_l[i]
+        if circulation > 0.0:
+            # Mirror-image tangential speeds about the axis the pair was given when it came into range.
+            slot = row_l[i] * rows + row_r[i]
+            a = axes_old[slot].copy()
+            if not a.any():
+                a = circulation_axis(n_l[i], v_att[0] - v_att[1])
+            axes[slot] = a
+            t_hat = np.cross(a, n_l[i])
+            nt = _norm(t_hat)
+            if nt > 1e-9:
+                V_w[t] += circulation * abs(s_l) * t_hat / nt
+                V_w[m + t] -= circulation * abs(s_r) * t_hat / nt
+        # Task priority away from d, Eq 22's full repulsion inside critical_clearance and on E's link.
+        b = min(max(dist[i] - d, 0.0) / max(critical, 1e-12), 1.0)
+        beta[t] = 0.0 if on_ee[row_l[i]] else b
+        beta[m + t] = 0.0 if on_ee[row_r[i]] else b
+
+    free = np.ones(nv)
+    qd = joint_velocity(J_E, J_w, v_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+    # A joint at its limit that the command pushes further is taken out of every task and the rest
+    # re-solved (saturation in the null space, Flacco, De Luca & Khatib 2012): else the clamp at the
+    # limit eats the end-effector's motion and the arm stalls short of its goal.
+    locked = False
+    for j in range(nv):
+        if (q_des[j] <= q_lower[j] + 1e-9 and qd[j] < 0.0) or (q_des[j] >= q_upper[j] - 1e-9 and qd[j] > 0.0):
+            free[j] = 0.0
+            locked = True
+    if locked:
+        qd = joint_velocity(J_E, J_w, v_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+
+    # The watchdog (on the undisturbed command): both arms slow, away from their targets (on
+    # conflicting goals only the leader's counts: the follower stops where d allows).
+    speed2 = np.zeros(2)
+    for j in range(nv):
+        if arm_of_v[j] >= 0:
+            speed2[arm_of_v[j]] += qd[j] * qd[j]
+    slow = max(speed2[0], speed2[1]) < watchdog_speed * watchdog_speed
+    away = (en[1 - yielding] if conflict and yielding >= 0 else max(en[0], en[1])) >= tol
+    mem[TIMER] = mem_old[TIMER] + dt if (slow and away) else 0.0
+    mem[CLOSE] = 1.0 if (m > 0 and d_min - d < p1) else 0.0
+    mem[FLAG] = 1.0 if (watchdog and mem[TIMER] >= watchdog_time) else mem_old[FLAG]
+
+    # Algorithm 1's disturbance only once the path is done: an arm that waits for its turn on the
+    # path is slow on purpose.
+    modes = np.zeros(2)
+    stalled = np.zeros(2, np.bool_)
+    for k in range(2):
+        modes[k] = MODE_REACHED if en[k] < tol else (MODE_REPULSING if m > 0 else MODE_FREE)
+        stalled[k] = (not on_path) and disturbance > 0.0 and en[k] >= tol and speed2[k] < stall_speed * stall_speed
+    v_l, v_r = np.zeros(3), np.zeros(3)
+    if closest >= 0:
+        v_l, v_r = V_w[closest], V_w[m + closest]
+    telemetry(tel, d_min, d, keep[closest] if closest >= 0 else -1, p_l, p_r, v_att, v_l, v_r, modes, en, m)
+    qd += u
+    velocity_damper(qd, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, band, d, damper_rate, 3)
+    return qd, stalled[0], stalled[1]
+
+
+@jit
+def vp_apf_plus_compiled(q, q_des, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old,
+                         mem, prm, q_lower, q_upper, arm_of_v, u, tel):
+    """`vp_apf_plus_law` on the compiled path's geometry, in one call."""
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
+    return vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D,
+                           targets, plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel)
+
+
+@jit
+def velocity_damper(qd, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, band, d, rate, passes):
+    """ḋ_i = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ_i for every repelling pair, ρ_i = max(d_i − d, 0): a
+    violated row is met by the least-norm change of q̇ along its gradient, over a few passes (the
+    rows are few and nearly independent). Changes qd in place."""
+    if rate <= 0.0 or len(dist) == 0:
+        return
+    _, keep, _ = select_pairs(dist, band)
+    m, nv = len(keep), len(qd)
+    G, bound = np.zeros((m, nv)), np.zeros(m)
+    for t in range(m):
+        i = keep[t]
+        J = (witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]])
+             - witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]]))
+        G[t] = n_l[i] @ J                                                  # ∂d_i/∂q
+        bound[t] = -rate * max(dist[i] - d, 0.0)
+    for _ in range(passes):
+        worst, gap = -1, -1e-12
+        for t in range(m):
+            g = G[t] @ qd - bound[t]
+            if g < gap:
+                worst, gap = t, g
+        if worst < 0:
+            return
+        qd -= G[worst] * (gap / max(G[worst] @ G[worst], 1e-12))
