@@ -210,11 +210,13 @@ def capsule_pairs(X_WB, cap_element, X_BG, radius, half_length, n_left, max_dist
             signed = axis_distance - radius[i] - radius[j]
             if signed > max_distance:
                 continue
-            M = ends[i, 0] + k1 * (ends[i, 1] - ends[i, 0])
-            N = ends[j, 0] + k2 * (ends[j, 1] - ends[j, 0])
-            n = (M - N) / axis_distance if axis_distance > 1e-12 else np.array((0.0, 0.0, 1.0))
-            dist[m], n_l[m], p_l[m], p_r[m] = signed, n, M - radius[i] * n, N + radius[j] * n
-            left[m], right[m] = i, j
+            for c in range(3):  # M = A + k1 (B − A), N = C + k2 (D − C); n̂ = MN / ‖MN‖ (right to left)
+                M = ends[i, 0, c] + k1 * (ends[i, 1, c] - ends[i, 0, c])
+                N = ends[j, 0, c] + k2 * (ends[j, 1, c] - ends[j, 0, c])
+                n_l[m, c] = (M - N) / axis_distance if axis_distance > 1e-12 else (1.0 if c == 2 else 0.0)
+                p_l[m, c] = M - radius[i] * n_l[m, c]
+                p_r[m, c] = N + radius[j] * n_l[m, c]
+            dist[m], left[m], right[m] = signed, i, j
             m += 1
     return dist[:m], n_l[:m], p_l[:m], p_r[:m], left[:m], right[:m]
 
@@ -279,21 +281,20 @@ def repulsion_speed(rho, w, c1, c2, floor, p1):
 
 
 @jit
-def damped_pinv(J, v, damping):
-    """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22; finite at
+def add_damped_pinv(qd, J, v, damping):
+    """q̇ += J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22; finite at
     singular poses)."""
     n = J.shape[1]
     A = np.zeros((3, 3))
     for i in range(3):
-        for j in range(3):
+        for j in range(i, 3):
             for c in range(n):
                 A[i, j] += J[i, c] * J[j, c]
+            A[j, i] = A[i, j]
         A[i, i] += damping * damping
     x = solve_spd(A, v)
-    out = np.zeros(n)
     for c in range(n):
-        out[c] = J[0, c] * x[0] + J[1, c] * x[1] + J[2, c] * x[2]
-    return out
+        qd[c] += J[0, c] * x[0] + J[1, c] * x[1] + J[2, c] * x[2]
 
 
 @jit
@@ -415,7 +416,7 @@ def vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, te
     for k in range(2):
         v_att[k] = vp_apf_attraction(goals[k] - p_E[k], zeta, p0)               # Eq 18
         en[k] = _norm(goals[k] - p_E[k])
-        qd += damped_pinv(J_E[k, 3:], v_att[k], damping)                        # Eq 21
+        add_damped_pinv(qd, J_E[k, 3:], v_att[k], damping)                      # Eq 21
     closest, d_min, n_kept = -1, math.inf, 0
     v_l, v_r = np.zeros(3), np.zeros(3)
     if len(dist):
@@ -429,8 +430,8 @@ def vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, te
             s_r = repulsion_speed(dist[i] - d, weights[t], c1r, c2r, floor, p1)
             J_l = witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]])
             J_r = witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]])
-            qd += damped_pinv(J_l, s_l * n_l[i], damping)                       # Eq 22
-            qd += damped_pinv(J_r, -s_r * n_l[i], damping)
+            add_damped_pinv(qd, J_l, s_l * n_l[i], damping)                     # Eq 22
+            add_damped_pinv(qd, J_r, -s_r * n_l[i], damping)
             if dist[i] == d_min and closest < 0:
                 closest, v_l, v_r = i, s_l * n_l[i], -s_r * n_l[i]
     modes = np.zeros(2)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, damped_pinv, jit,
+from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, jit,
                              repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
                              vp_apf_attraction, vp_apf_coefficients, witness_jacobian)
 
@@ -142,18 +142,19 @@ def joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space,
     J⁺ the damped inverse (Eq 21–22); the joints outside `free` taken out of every Jacobian and term
     (beta is ignored without the null space: every repulsion acts in full, as Eq 22)."""
     nv = J_E.shape[2]
-    J_E = J_E * free
-    J_w = J_w * free
+    if free.min() < 1.0:
+        J_E = J_E * free
+        J_w = J_w * free
     N = null_space_projector(J_E, arm_of_v) if null_space else np.eye(nv)
     qd = qd_ff * free + _mat_vec(N, posture * free)
     for k in range(2):
-        qd += damped_pinv(J_E[k, 3:], V_att[k], damping)                              # Eq 21
+        add_damped_pinv(qd, J_E[k, 3:], V_att[k], damping)                            # Eq 21
     for r in range(J_w.shape[0]):
         b = beta[r] if null_space else 0.0
         if b < 1.0:
-            qd += damped_pinv(J_w[r], (1.0 - b) * V_w[r], damping)                     # Eq 22
+            add_damped_pinv(qd, J_w[r], (1.0 - b) * V_w[r], damping)                   # Eq 22
         if b > 0.0:
-            qd += damped_pinv(_mat_mat(J_w[r], N), b * V_w[r], damping)                # in the null space
+            add_damped_pinv(qd, _mat_mat(J_w[r], N), b * V_w[r], damping)              # in the null space
     return qd
 
 
@@ -278,7 +279,13 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
         v_l, v_r = V_w[closest], V_w[m + closest]
     telemetry(tel, d_min, d, keep[closest] if closest >= 0 else -1, p_l, p_r, v_att, v_l, v_r, modes, en, m)
     qd += u
-    velocity_damper(qd, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, band, d, damper_rate, 3)
+    if damper_rate > 0.0 and m:
+        # The velocity damper's rows: ḋ_i = G_i q̇ = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ_i.
+        G, bound = np.zeros((m, nv)), np.zeros(m)
+        for t in range(m):
+            G[t] = n_l[keep[t]] @ (J_w[t] - J_w[m + t])
+            bound[t] = -damper_rate * max(dist[keep[t]] - d, 0.0)
+        velocity_damper(qd, G, bound, 3)
     return qd, stalled[0], stalled[1]
 
 
@@ -292,24 +299,14 @@ def vp_apf_plus_compiled(q, q_des, chain, max_distance, mask, on_ee, W, E, T, D,
 
 
 @jit
-def velocity_damper(qd, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, band, d, rate, passes):
-    """ḋ_i = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ_i for every repelling pair, ρ_i = max(d_i − d, 0): a
-    violated row is met by the least-norm change of q̇ along its gradient, over a few passes (the
-    rows are few and nearly independent). Changes qd in place."""
-    if rate <= 0.0 or len(dist) == 0:
-        return
-    _, keep, _ = select_pairs(dist, band)
-    m, nv = len(keep), len(qd)
-    G, bound = np.zeros((m, nv)), np.zeros(m)
-    for t in range(m):
-        i = keep[t]
-        J = (witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]])
-             - witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]]))
-        G[t] = n_l[i] @ J                                                  # ∂d_i/∂q
-        bound[t] = -rate * max(dist[i] - d, 0.0)
+def velocity_damper(qd, G, bound, passes):
+    """The velocity damper: G q̇ ≥ bound row by row (G_i = ∂d_i/∂q of a repelling pair, bound_i =
+    −γ ρ_i: no pair closes faster than γ times its clearance, the form of NEO, mink and pink's
+    barrier). A violated row is met by the least-norm change of q̇ along its gradient, over a few
+    passes (the rows are few and nearly independent). Changes qd in place."""
     for _ in range(passes):
         worst, gap = -1, -1e-12
-        for t in range(m):
+        for t in range(len(bound)):
             g = G[t] @ qd - bound[t]
             if g < gap:
                 worst, gap = t, g

@@ -8,7 +8,6 @@ import numpy as np
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
 from systems.apf_common import TELEMETRY, damped_pinv_apply
-from systems.kernels import witness_jacobian
 from systems.kernels_plus import circulation_axis, null_space_projector, velocity_damper
 from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING
 
@@ -192,28 +191,14 @@ if __name__ == "__main__":
 class TestDamper(unittest.TestCase):
     def test_no_pair_closes_faster_than_its_bound(self):
         rng = np.random.default_rng(4)
-        d, rate = 0.1, 5.0
-        arm_cols = (slice(0, 6), slice(6, 12))
-        mask = np.zeros((4, 12))
-        mask[[0, 2], :6] = 1.0  # rows 0, 2 on the left arm, 1, 3 on the right one
-        mask[[1, 3], 6:] = 1.0
+        rate = 5.0
         for _ in range(20):
-            m = 2
-            J_E = np.zeros((2, 6, 12))
-            for k, c in enumerate(arm_cols):
-                J_E[k, :, c] = rng.normal(size=(6, 6))
-            p_E = rng.normal(size=(2, 3))
-            n_l = rng.normal(size=(m, 3))
-            n_l /= np.linalg.norm(n_l, axis=1, keepdims=True)
-            p_l, p_r = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
-            dist = np.array([d + 0.01, d + 0.03])
-            rows_l, rows_r = np.array([2, 2]), np.array([3, 3])
+            # Two pairs: rows ∂d_i/∂q of witnesses on both arms, clearances 1 and 3 cm.
+            G = rng.normal(size=(2, 12))
+            bound = -rate * np.array([0.01, 0.03])
             qd = rng.normal(size=12)
-            out = qd.copy()  # two pairs of one arm pair: strongly coupled rows, many passes to converge
-            velocity_damper(out, p_E, J_E, dist, n_l, p_l, p_r, rows_l, rows_r, mask, np.inf, d, rate, 2000)
-            G = np.array([n_l[i] @ (witness_jacobian(J_E, p_E, 0, p_l[i], mask[2])
-                                    - witness_jacobian(J_E, p_E, 1, p_r[i], mask[3])) for i in range(m)])
-            bound = -rate * (dist - d)
+            out = qd.copy()
+            velocity_damper(out, G, bound, 50)
             self.assertTrue(np.all(G @ out >= bound - 1e-9), (G @ out, bound))
             if np.all(G @ qd >= bound):
                 np.testing.assert_array_equal(out, qd)  # an allowed command is not touched
