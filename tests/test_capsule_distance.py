@@ -126,36 +126,42 @@ class TestAgainstSceneGraph(unittest.TestCase):
         self.assertAlmostEqual(ours, pair.distance, delta=1e-3)
 
 
-class TestAllPairsClosest(unittest.TestCase):
-    """The branch-free grid form (used by the numpy distance backend) equals the three cases."""
+class TestCompiledCapsulePairs(unittest.TestCase):
+    """`kernels.capsule_pairs` (the compiled path: broad phase, Section 3.1, witnesses on the surfaces)
+    against `capsule_distance` pair by pair."""
 
-    def check(self, ends_a, ends_b):
-        from systems.capsule_distance import all_pairs_closest
-        dist, k1, k2, u, v = all_pairs_closest(ends_a, ends_b)
-        ref, _, _, _, _ = segment_distance(ends_a[:, None, 0], ends_a[:, None, 1], ends_b[None, :, 0], ends_b[None, :, 1])
-        np.testing.assert_allclose(dist, ref, atol=1e-12)
-        M = ends_a[:, None, 0] + k1[..., None] * u[:, None]
-        N = ends_b[None, :, 0] + k2[..., None] * v[None, :]
-        np.testing.assert_allclose(np.linalg.norm(M - N, axis=-1), dist, atol=1e-12)
-        self.assertTrue(np.all((k1 >= 0) & (k1 <= 1) & (k2 >= 0) & (k2 <= 1)))
+    def test_random_capsules(self):
+        from pydrake.math import RigidTransform, RollPitchYaw
 
-    def test_random_grids(self):
+        from systems.kernels import capsule_pairs
         rng = np.random.default_rng(4)
-        for _ in range(200):
-            self.check(rng.uniform(-1, 1, (4, 2, 3)), rng.uniform(-1, 1, (5, 2, 3)))
+        checked = 0
+        for _ in range(100):
+            n_left, n_right = 3, 4
+            nc = n_left + n_right
+            X_BG = np.array([RigidTransform(RollPitchYaw(rng.uniform(-np.pi, np.pi, 3)),
+                                            rng.uniform(-0.6, 0.6, 3)).GetAsMatrix4() for _ in range(nc)])
+            radius, half = rng.uniform(0.02, 0.1, nc), rng.uniform(0.0, 0.3, nc)
+            X_WB = np.eye(4)[None].repeat(1, axis=0)
+            bound = 0.3
+            dist, n_l, p_l, p_r, left, right = capsule_pairs(X_WB, np.zeros(nc, np.int64), X_BG, radius, half,
+                                                             n_left, bound)
+            ends = [(X[:3, 3] - h * X[:3, 2], X[:3, 3] + h * X[:3, 2]) for X, h in zip(X_BG, half)]
+            found = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(left, right))}
+            for i in range(n_left):
+                for j in range(n_left, nc):
+                    ref, P_a, P_c = capsule_distance(*ends[i], radius[i], *ends[j], radius[j])
+                    if ref > bound:
+                        self.assertNotIn((i, j), found)
+                        continue
+                    self.assertIn((i, j), found)  # the broad phase never drops a pair in range
+                    k = found[(i, j)]
+                    self.assertAlmostEqual(dist[k], ref, delta=1e-12)
+                    if ref + radius[i] + radius[j] > 1e-9:
+                        np.testing.assert_allclose(p_l[k], P_a, atol=1e-12)
+                        np.testing.assert_allclose(p_r[k], P_c, atol=1e-12)
+                        np.testing.assert_allclose(p_l[k] - p_r[k], dist[k] * n_l[k], atol=1e-12)
+                    checked += 1
+        self.assertGreater(checked, 100)
 
-    @settings(max_examples=500, deadline=None, derandomize=True)
-    @given(point, point, point, point)
-    def test_against_the_three_cases(self, A, B, C, D):
-        self.check(np.array([[A, B]]), np.array([[C, D]]))
 
-    def test_degenerate_segments(self):
-        cases = [([0, 0, 0], [1, 0, 0], [0.5, 0.3, 0], [2, 0.3, 0]),   # parallel, overlapping
-                 ([0, 0, 0], [1, 0, 0], [3, 0, 0], [2, 0, 0]),         # parallel, disjoint
-                 ([0, 0, 0], [1, 0, 0], [0, 0, 0], [1, 0, 0]),         # coincident
-                 ([0.5, 1, 0], [0.5, 1, 0], [0, 0, 0], [1, 0, 0]),     # a point against a segment
-                 ([0, 0, 0], [0, 0, 0], [0, 3, 4], [0, 3, 4]),         # two points
-                 ([-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0])]       # intersecting
-        for A, B, C, D in cases:
-            with self.subTest(A=A, B=B, C=C, D=D):
-                self.check(np.array([[A, B]], dtype=float), np.array([[C, D]], dtype=float))
