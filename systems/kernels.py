@@ -40,11 +40,6 @@ def _dot(x, y):
 
 
 @jit
-def _cross(x, y):
-    return np.array((x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]))
-
-
-@jit
 def _norm(x):
     return math.sqrt(_dot(x, x))
 

@@ -92,10 +92,10 @@ def null_space_projector(J_E, arm_of_v):
             for x in sv:
                 if x > 1e-9 * max(sv[0], 1e-300):
                     rank += 1
-            block = Vt[:rank].T @ Vt[:rank]
             for a in range(len(cols)):
                 for b in range(len(cols)):
-                    N[cols[a], cols[b]] -= block[a, b]
+                    for r in range(rank):
+                        N[cols[a], cols[b]] -= Vt[r, a] * Vt[r, b]      # N = I − V Vᵀ, V the row space
     return N
 
 

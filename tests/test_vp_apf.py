@@ -298,6 +298,33 @@ class TestDistanceBackends(unittest.TestCase):
         self.assertGreater(compared, 10)
         self.assertGreater(commands, 5)
 
+    def test_auto_takes_the_compiled_path_for_capsule_arms(self):
+        sim = build_simulation(load_scenario("paper"))
+        self.assertEqual(sim.controller.backend, "compiled")
+        self.assertEqual(sim.run(0.05)["backend"], "compiled")
+
+    def test_a_robot_with_a_box_link_uses_the_scene_graph_path(self):
+        # A link whose collision shape is a box is outside the compiled path: `auto` falls back to
+        # SceneGraph (and says why), `compiled` is refused with a one-line reason.
+        import re
+
+        from diagrams.scenario import ScenarioError
+        with tempfile.TemporaryDirectory() as d:
+            write_package(Path(d), DualArmSpec(), package="box_link")
+            urdf = Path(d) / "arm.urdf"
+            text = urdf.read_text()
+            text = re.sub(r'(<collision name="link3_capsule">.*?)<capsule [^>]*/>', r'\1<box size="0.1 0.1 0.3"/>',
+                          text, count=1)
+            urdf.write_text(text)
+            sc = Scenario(description="box", robot=str(Path(d) / "dual_arm.dmd.yaml"), duration=0.5)
+            sim = build_simulation(sc)
+            self.assertEqual(sim.controller.backend, "scene_graph")
+            self.assertIn("Box", sim.controller.backend_reason)
+            self.assertEqual(sim.run()["backend"], "scene_graph")
+            sc.vp_apf.backend = "compiled"
+            with self.assertRaisesRegex(ScenarioError, "backend compiled cannot drive this robot: .*Box"):
+                build_simulation(sc)
+
     def test_unknown_backend_is_rejected(self):
         sc = load_scenario("paper")
         sc.vp_apf.backend = "sphere"
