@@ -40,6 +40,13 @@ def _dot(x, y):
 
 
 @jit
+def add_transpose(qd, J, F, gain):
+    """q̇ += gain Jᵀ F (Khatib's mapping of a Cartesian force, Eq 14)."""
+    for c in range(J.shape[1]):
+        qd[c] += gain * (J[0, c] * F[0] + J[1, c] * F[1] + J[2, c] * F[2])
+
+
+@jit
 def _norm(x):
     return math.sqrt(_dot(x, x))
 
@@ -375,7 +382,7 @@ def t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel
     for k in range(2):
         F_a[k] = zeta * (goals[k] - p_E[k])                              # Eq 10
         en[k] = _norm(goals[k] - p_E[k])
-        qd += gain * (J_E[k, 3:].T @ F_a[k])
+        add_transpose(qd, J_E[k, 3:], F_a[k], gain)
     closest, d_min, n_kept = -1, math.inf, 0
     F_l, F_r = np.zeros(3), np.zeros(3)
     if len(dist):
@@ -384,8 +391,8 @@ def t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel
         for t in range(len(keep)):
             i = keep[t]
             F = repulsion_speed(dist[i] - d, weights[t], eta, 0.0, floor, p1) * n_l[i]   # Eq 12
-            qd += gain * (witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]]).T @ F)
-            qd -= gain * (witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]]).T @ F)
+            add_transpose(qd, witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]]), F, gain)
+            add_transpose(qd, witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]]), -F, gain)
             if dist[i] == d_min and closest < 0:
                 closest, F_l, F_r = i, F, -F
     modes = np.zeros(2)

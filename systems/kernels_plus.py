@@ -100,6 +100,14 @@ def null_space_projector(J_E, arm_of_v):
 
 
 @jit
+def _dot_n(x, y):
+    s = 0.0
+    for i in range(len(x)):
+        s += x[i] * y[i]
+    return s
+
+
+@jit
 def _mat_vec(A, x):
     out = np.zeros(A.shape[0])
     for i in range(A.shape[0]):
@@ -283,7 +291,10 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
         # The velocity damper's rows: ḋ_i = G_i q̇ = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ_i.
         G, bound = np.zeros((m, nv)), np.zeros(m)
         for t in range(m):
-            G[t] = n_l[keep[t]] @ (J_w[t] - J_w[m + t])
+            n = n_l[keep[t]]
+            for c in range(nv):
+                G[t, c] = (n[0] * (J_w[t, 0, c] - J_w[m + t, 0, c]) + n[1] * (J_w[t, 1, c] - J_w[m + t, 1, c])
+                           + n[2] * (J_w[t, 2, c] - J_w[m + t, 2, c]))
             bound[t] = -damper_rate * max(dist[keep[t]] - d, 0.0)
         velocity_damper(qd, G, bound, 3)
     return qd, stalled[0], stalled[1]
@@ -307,9 +318,9 @@ def velocity_damper(qd, G, bound, passes):
     for _ in range(passes):
         worst, gap = -1, -1e-12
         for t in range(len(bound)):
-            g = G[t] @ qd - bound[t]
+            g = _dot_n(G[t], qd) - bound[t]
             if g < gap:
                 worst, gap = t, g
         if worst < 0:
             return
-        qd -= G[worst] * (gap / max(G[worst] @ G[worst], 1e-12))
+        qd -= G[worst] * (gap / max(_dot_n(G[worst], G[worst]), 1e-12))
