@@ -36,7 +36,10 @@ def path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error, accele
         f = s - i
         q_ref = W[i] + f * (W[i + 1] - W[i])
         p_ref = E[i] + f * (E[i + 1] - E[i])
-        gate = max(0.0, 1.0 - np.abs(q_ref - q_des).max() / track_error)
+        error = 0.0  # the largest joint error of the commanded posture
+        for j in range(len(q_ref)):
+            error = max(error, abs(q_ref[j] - q_des[j]))
+        gate = max(0.0, 1.0 - error / track_error)
         step = D[i] - D[i + 1]  # this segment's largest joint step [rad]
         speed = min(gate * step / T[i], mem_old[SPEED] + acceleration * dt,
                     math.sqrt(max(2.0 * acceleration * (D[i] - f * step), 0.0)))

@@ -283,15 +283,16 @@ class VpApfPlusController(VpApfController):
                 plan.targets, plan.flags, context.get_discrete_state(self._mem_index).get_value(),
                 discrete_state.get_mutable_value(self._mem_index), self._params, self._q_lower, self._q_upper,
                 self._arm_of_v)
-        qd, *stalled = law(*args, self._no_disturbance, tel)
-        if any(stalled):
+        qd, stalled_l, stalled_r = law(*args, self._no_disturbance, tel)
+        if stalled_l or stalled_r:
             # Algorithm 1 (as VP-APF) for the stalled arms; the law is a function of its inputs, so it
             # is simply asked again with the disturbance.
+            stalled = [k for k, s in enumerate((stalled_l, stalled_r)) if s]
             u = np.zeros(self._nv)
-            for k in np.flatnonzero(stalled):
+            for k in stalled:
                 self._disturb(context, u, tel, k)
-            qd, *_ = law(*args, u, tel)
-            for k in np.flatnonzero(stalled):
+            qd, _, _ = law(*args, u, tel)
+            for k in stalled:
                 tel[MODE_COLUMNS[k]] = MODE_DISTURBED
         kernels.command(desired, qd, self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt, self._nq)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
