@@ -107,6 +107,7 @@ class ApfLawBase(LeafSystem):
             self._arm_of_v[a.v_indices] = k
             self._v_limit[a.v_indices] = a.v_limit
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
+        self._limits = (self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt, self._nq)
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -212,13 +213,15 @@ class ApfLawBase(LeafSystem):
         q = self._state_port.Eval(context)[:self._nq]
         goals = self._goals_now(context)
         tel = discrete_state.get_mutable_value(self._telemetry_index)
-        if self._chains is not None:  # one compiled call: the chains' geometry, then the law
-            qd = self._compiled_law(q, goals, self._chain_arrays, self._bound, self._mask, self._params, tel)
+        desired = discrete_state.get_mutable_value(self._desired_index)
+        if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
+            qd, commanded = self._compiled_law(q, goals, self._chain_arrays, self._bound, self._mask, self._params,
+                                               tel, desired, self._limits)
         else:
-            qd = self._law(goals, *self._geometry(context, q), self._mask, self._params, tel)
-        self._finish(context, qd, tel)
-        kernels.command(discrete_state.get_mutable_value(self._desired_index), qd, self._arm_of_v, self._v_limit,
-                        self._q_lower, self._q_upper, self._dt, self._nq)
+            qd, commanded = self._law(goals, *self._geometry(context, q), self._mask, self._params, tel), False
+        if not commanded:
+            self._finish(context, qd, tel)
+            kernels.command_with(desired, qd, self._limits)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
     # -- the SceneGraph path -------------------------------------------------------------------------
@@ -267,8 +270,9 @@ class ApfLawBase(LeafSystem):
         """The compiled law: q̇ (nv,) from the step's geometry; writes the telemetry row."""
         raise NotImplementedError
 
-    def _compiled_law(self, q, goals, chain, max_distance, mask, prm, tel):
-        """The same law on the compiled path's geometry (`kernels.*_compiled`), in one call."""
+    def _compiled_law(self, q, goals, chain, max_distance, mask, prm, tel, desired, limits):
+        """The same law on the compiled path's geometry, and the command (`kernels.*_compiled`), in one
+        call; returns (q̇, commanded), not commanded where `_finish` has to act first."""
         raise NotImplementedError
 
     def _finish(self, context, qd, tel) -> None:

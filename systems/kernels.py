@@ -355,17 +355,45 @@ def stalled(qd, arm_of_v, k, stall_speed):
     return s < stall_speed * stall_speed
 
 
-# -- the compiled path's entries: the geometry, then the same law -------------------------------------
+# -- the compiled path's entries: the geometry, the same law, the command -------------------------------
 @jit
-def t_apf_compiled(q, goals, chain, max_distance, mask, prm, tel):
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
-    return t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
+def command_with(desired, qd, limits):
+    """`command` with limits = (arm of each v, velocity limits, q lower, q upper, dt, nq)."""
+    arm_of_v, v_limit, q_lower, q_upper, dt, nq = limits
+    command(desired, qd, arm_of_v, v_limit, q_lower, q_upper, dt, nq)
 
 
 @jit
-def vp_apf_compiled(q, goals, chain, max_distance, mask, prm, tel):
+def any_stalled(qd, tel, arm_of_v, stall_speed, disturbance_speed, tol):
+    """Algorithm 1's test on either arm (with its disturbance on): away from the goal, ‖q̇_k‖ below
+    stall_speed."""
+    if disturbance_speed <= 0.0:
+        return False
+    for k in range(2):
+        if tel[22 + k] >= tol and stalled(qd, arm_of_v, k, stall_speed):
+            return True
+    return False
+
+
+@jit
+def t_apf_compiled(q, goals, chain, max_distance, mask, prm, tel, desired, limits):
+    """One T-APF update on the compiled path: geometry, law, command. Returns (q̇, commanded)."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
-    return vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
+    qd = t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
+    command_with(desired, qd, limits)
+    return qd, True
+
+
+@jit
+def vp_apf_compiled(q, goals, chain, max_distance, mask, prm, tel, desired, limits):
+    """One VP-APF update on the compiled path: geometry, law, and the command unless an arm is
+    stalled (then the caller adds Algorithm 1's disturbance and commands). Returns (q̇, commanded)."""
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
+    qd = vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
+    if any_stalled(qd, tel, limits[0], prm[11], prm[12], prm[10]):
+        return qd, False
+    command_with(desired, qd, limits)
+    return qd, True
 
 
 # -- the laws -----------------------------------------------------------------------------------------

@@ -3,7 +3,7 @@
 
 One update is `vp_apf_plus_law` (the reference along the plan, Eq 18–23 with the null-space terms,
 the joint-limit locking, the watchdog's timers, the circulation axes, Algorithm 1's disturbance
-drawn by the caller, the velocity damper), then `kernels.command`.
+drawn by the caller, the velocity damper), then `kernels.command` (`vp_apf_plus_step`).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, jit,
-                             repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
+from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, command_with,
+                             jit, repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
                              vp_apf_attraction, vp_apf_coefficients, witness_jacobian)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
@@ -304,12 +304,29 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
 
 
 @jit
-def vp_apf_plus_compiled(q, q_des, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old,
-                         mem, prm, q_lower, q_upper, arm_of_v, u, tel):
-    """`vp_apf_plus_law` on the compiled path's geometry, in one call."""
+def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D, targets,
+                     plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
+    """`vp_apf_plus_law` and the command, unless an arm is stalled and no disturbance was given yet
+    (then nothing is commanded: the caller draws u and calls again with u_given). Returns (q̇,
+    stalled_left, stalled_right, commanded)."""
+    nq = limits[5]
+    qd, stalled_l, stalled_r = vp_apf_plus_law(q, desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
+                                               on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, prm, q_lower,
+                                               q_upper, arm_of_v, u, tel)
+    if (stalled_l or stalled_r) and not u_given:
+        return qd, stalled_l, stalled_r, False
+    command_with(desired, qd, limits)
+    return qd, stalled_l, stalled_r, True
+
+
+@jit
+def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old,
+                         mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
+    """`vp_apf_plus_step` on the compiled path's geometry, in one call."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
-    return vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D,
-                           targets, plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel)
+    return vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D,
+                            targets, plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits,
+                            u_given)
 
 
 @jit

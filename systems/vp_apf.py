@@ -46,7 +46,8 @@ class VpApfController(ApfLawBase):
         self._seed = int(seed)
         self._law, self._compiled_law = kernels.vp_apf_law, kernels.vp_apf_compiled  # Eq 18–23, systems/kernels.py
         self._params = np.array([params.zeta, params.p0, params.eta, params.n, params.p1, params.goal_factor_cap,
-                                 params.damping, params.clearance_floor, params.pair_band, self._d, self._tol])
+                                 params.damping, params.clearance_floor, params.pair_band, self._d, self._tol,
+                                 params.stall_speed, params.disturbance_speed])
         self._first_three = [a.v_indices[:3] for a in self._arms]
 
     def _finish(self, context, qd, tel):

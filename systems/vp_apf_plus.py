@@ -49,7 +49,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector
 
-from systems import kernels, kernels_plus
+from systems import kernels_plus
 from systems.apf_common import MODE_COLUMNS, MODE_DISTURBED
 from systems.apf_params import VpApfPlusParams
 from systems.kernels_plus import CLOSE, FLAG, MEMORY, REPLANS, SPEED, TIMER, YIELD_T0, YIELDED, YIELDING, S  # noqa: F401
@@ -102,7 +102,7 @@ class VpApfPlusController(VpApfController):
                          for a in arms for b in a.body_indices)
         self._n_rows = n_rows
         P = params
-        self._params = np.r_[self._params, [
+        self._params = np.r_[self._params[:11], [  # VP-APF's Eq 18–23 parameters, then ours:
             P.posture_gain, P.track_error, P.path_acceleration, P.critical_clearance, P.limit_band, P.limit_gain,
             P.circulation, P.watchdog_speed, P.watchdog_time, P.stall_speed, P.disturbance_speed, self._dt,
             float(P.goal_posture), float(P.null_space), float(P.watchdog), P.damper_rate]]
@@ -275,26 +275,25 @@ class VpApfPlusController(VpApfController):
         plan = context.get_abstract_state(self._plan_index).get_value()
         desired = discrete_state.get_mutable_value(self._desired_index)
         tel = discrete_state.get_mutable_value(self._telemetry_index)
-        if self._chains is not None:  # one compiled call: the chains' geometry, then the law
-            geometry, law = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
+        if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
+            geometry, step = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
         else:
-            geometry, law = self._geometry(context, q), kernels_plus.vp_apf_plus_law
-        args = (q, desired[:self._nq], *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D,
-                plan.targets, plan.flags, context.get_discrete_state(self._mem_index).get_value(),
+            geometry, step = self._geometry(context, q), kernels_plus.vp_apf_plus_step
+        args = (q, desired, *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D, plan.targets,
+                plan.flags, context.get_discrete_state(self._mem_index).get_value(),
                 discrete_state.get_mutable_value(self._mem_index), self._params, self._q_lower, self._q_upper,
                 self._arm_of_v)
-        qd, stalled_l, stalled_r = law(*args, self._no_disturbance, tel)
-        if stalled_l or stalled_r:
-            # Algorithm 1 (as VP-APF) for the stalled arms; the law is a function of its inputs, so it
-            # is simply asked again with the disturbance.
+        _, stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
+        if not commanded:
+            # Algorithm 1 (as VP-APF) for the stalled arms; the step is a function of its inputs, so it
+            # is simply asked again with the disturbance (and then commands).
             stalled = [k for k, s in enumerate((stalled_l, stalled_r)) if s]
             u = np.zeros(self._nv)
             for k in stalled:
                 self._disturb(context, u, tel, k)
-            qd, _, _ = law(*args, u, tel)
+            step(*args, u, tel, self._limits, True)
             for k in stalled:
                 tel[MODE_COLUMNS[k]] = MODE_DISTURBED
-        kernels.command(desired, qd, self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt, self._nq)
         self.step_times_us.append((time.perf_counter() - t0) * 1e6)
 
     def summary(self, root_context) -> dict:
