@@ -53,31 +53,23 @@ def _norm(x):
 
 @jit
 def solve_spd(A, b):
-    """x with A x = b for a symmetric positive definite A (Cholesky, A = L Lᵀ), a small n."""
-    n = len(b)
-    L = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = math.sqrt(s) if i == j else s / L[j, j]
-    y = np.zeros(n)
-    for i in range(n):                                          # L y = b
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    x = np.zeros(n)
-    for i in range(n - 1, -1, -1):                              # Lᵀ x = y
-        s = y[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-    return x
+    """x with A x = b for a symmetric positive definite 3×3 A, by its Cholesky factor A = L Lᵀ
+    (forward then back substitution)."""
+    l00 = math.sqrt(A[0, 0])
+    l10 = A[1, 0] / l00
+    l20 = A[2, 0] / l00
+    l11 = math.sqrt(A[1, 1] - l10 * l10)
+    l21 = (A[2, 1] - l20 * l10) / l11
+    l22 = math.sqrt(A[2, 2] - l20 * l20 - l21 * l21)
+    y0 = b[0] / l00                                              # L y = b
+    y1 = (b[1] - l10 * y0) / l11
+    y2 = (b[2] - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22                                                # Lᵀ x = y
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return np.array((x0, x1, x2))
 
 
-# -- the compiled geometry: serial chains and capsules -----------------------------------------------
 @jit
 def _compose_into(X_AC, X_AB, X_BC):
     """X_AC = X_AB X_BC for 4×4 poses, written into X_AC (plain loops: no temporaries)."""

@@ -124,6 +124,20 @@ class TestVpApfSystem(unittest.TestCase):
         self.assertTrue(np.all(np.isfinite(n)))
         self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
 
+    def test_compiled_damped_inverse_equals_numpys(self):
+        from systems.kernels import add_damped_pinv, solve_spd
+        rng = np.random.default_rng(8)
+        for _ in range(50):
+            J, v = rng.normal(size=(3, 12)), rng.normal(size=3)
+            A = J @ J.T + 0.01 * np.eye(3)
+            np.testing.assert_allclose(solve_spd(A, v), np.linalg.solve(A, v), rtol=1e-10, atol=1e-12)
+            qd = np.zeros(12)
+            add_damped_pinv(qd, J, v, 0.05)
+            np.testing.assert_allclose(qd, damped_pinv_apply(J, v, 0.05), rtol=1e-10, atol=1e-12)
+        qd = np.zeros(6)
+        add_damped_pinv(qd, np.zeros((3, 6)), np.ones(3), 0.05)  # a singular Jacobian: finite, zero
+        self.assertTrue(np.all(qd == 0.0))
+
     def test_damped_inverse_is_finite_at_and_near_singular_poses(self):
         J = np.zeros((3, 6))
         self.assertTrue(np.all(damped_pinv_apply(J, np.ones(3), 0.05) == 0))
