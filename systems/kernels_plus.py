@@ -305,11 +305,13 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
 
 @jit
 def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D, targets,
-                     plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
+                     plan_flags, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
     """`vp_apf_plus_law` and the command, unless an arm is stalled and no disturbance was given yet
-    (then nothing is commanded: the caller draws u and calls again with u_given). Returns (q̇,
-    stalled_left, stalled_right, commanded)."""
+    (then nothing is commanded: the caller draws u, restores mem and calls again with u_given).
+    mem holds the memory's current values on entry (Drake's discrete update starts from a copy of
+    the state) and its next ones on return. Returns (q̇, stalled_left, stalled_right, commanded)."""
     nq = limits[5]
+    mem_old = mem.copy()
     qd, stalled_l, stalled_r = vp_apf_plus_law(q, desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
                                                on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, prm, q_lower,
                                                q_upper, arm_of_v, u, tel)
@@ -320,13 +322,12 @@ def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, ma
 
 
 @jit
-def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old,
+def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags,
                          mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
     """`vp_apf_plus_step` on the compiled path's geometry, in one call."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
     return vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D,
-                            targets, plan_flags, mem_old, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits,
-                            u_given)
+                            targets, plan_flags, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given)
 
 
 @jit

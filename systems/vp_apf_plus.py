@@ -279,18 +279,18 @@ class VpApfPlusController(VpApfController):
             geometry, step = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
         else:
             geometry, step = self._geometry(context, q), kernels_plus.vp_apf_plus_step
+        mem = discrete_state.get_mutable_value(self._mem_index)
         args = (q, desired, *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D, plan.targets,
-                plan.flags, context.get_discrete_state(self._mem_index).get_value(),
-                discrete_state.get_mutable_value(self._mem_index), self._params, self._q_lower, self._q_upper,
-                self._arm_of_v)
+                plan.flags, mem, self._params, self._q_lower, self._q_upper, self._arm_of_v)
         _, stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
         if not commanded:
             # Algorithm 1 (as VP-APF) for the stalled arms; the step is a function of its inputs, so it
-            # is simply asked again with the disturbance (and then commands).
+            # is simply asked again, from the same memory, with the disturbance (and then commands).
             stalled = [k for k, s in enumerate((stalled_l, stalled_r)) if s]
             u = np.zeros(self._nv)
             for k in stalled:
                 self._disturb(context, u, tel, k)
+            mem[:] = context.get_discrete_state(self._mem_index).get_value()
             step(*args, u, tel, self._limits, True)
             for k in stalled:
                 tel[MODE_COLUMNS[k]] = MODE_DISTURBED

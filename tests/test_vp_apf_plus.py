@@ -202,3 +202,28 @@ class TestDamper(unittest.TestCase):
             self.assertTrue(np.all(G @ out >= bound - 1e-9), (G @ out, bound))
             if np.all(G @ qd >= bound):
                 np.testing.assert_array_equal(out, qd)  # an allowed command is not touched
+
+
+class TestDisturbance(unittest.TestCase):
+    def test_stalled_steps_are_disturbed_deterministically(self):
+        # With every arm away from its target counted as stalled (stall_speed huge) and no plan, each
+        # update takes the disturbance path (the law asked again with Algorithm 1's speeds): the mode
+        # says so, the memory is not advanced twice, and two runs are identical.
+        runs = []
+        for _ in range(2):
+            sc = crossing(duration=0.5, plan=False, goal_posture=False, watchdog=False, stall_speed=100.0,
+                          watchdog_speed=100.0)
+            sim = build_simulation(sc)
+            m = sim.run()
+            runs.append((m, sim.logs()["telemetry"].data(), sim.logs()["plan_status"].data()))
+        (m, tel, status), (m2, tel2, status2) = runs
+        disturbed = (tel[T["mode_left"]] == 2) | (tel[T["mode_right"]] == 2)
+        self.assertGreater(disturbed.mean(), 0.9)
+        np.testing.assert_array_equal(tel, tel2)
+        np.testing.assert_array_equal(status, status2)
+        self.assertEqual(m["min_distance_m"], m2["min_distance_m"])
+        # Every update is "slow" (watchdog_speed huge): the watchdog's timer grows by one control period
+        # per update, not two (the retry starts from the same memory).
+        from systems.vp_apf_plus import TIMER
+        steps = np.diff(status[TIMER])
+        np.testing.assert_allclose(steps[steps > 0], sc.control_period, atol=1e-12)
