@@ -252,17 +252,25 @@ def select_pairs(dist, band):
 
 
 @jit
-def witness_jacobian(J_E, p_E, k, p, mask_row):
-    """J_v at point p of arm k, by the rigid-body shift of its end-effector's Jacobian:
+def witness_jacobian_into(J, J_E, p_E, k, p, mask_row):
+    """J = J_v at point p of arm k, by the rigid-body shift of its end-effector's Jacobian:
     J_v(p) = (J_v(E) − [p − p_E]× J_ω) ⊙ mask, mask the joints that move p's body."""
     r0, r1, r2 = p[0] - p_E[k, 0], p[1] - p_E[k, 1], p[2] - p_E[k, 2]
-    J = np.zeros((3, J_E.shape[2]))
     for j in range(J_E.shape[2]):
         if mask_row[j] > 0.0:
             w0, w1, w2 = J_E[k, 0, j], J_E[k, 1, j], J_E[k, 2, j]     # J_ω's column; r × it:
             J[0, j] = J_E[k, 3, j] - (r1 * w2 - r2 * w1)
             J[1, j] = J_E[k, 4, j] - (r2 * w0 - r0 * w2)
             J[2, j] = J_E[k, 5, j] - (r0 * w1 - r1 * w0)
+        else:
+            J[0, j] = J[1, j] = J[2, j] = 0.0
+
+
+@jit
+def witness_jacobian(J_E, p_E, k, p, mask_row):
+    """`witness_jacobian_into` a new (3, nv) array."""
+    J = np.empty((3, J_E.shape[2]))
+    witness_jacobian_into(J, J_E, p_E, k, p, mask_row)
     return J
 
 
@@ -405,14 +413,17 @@ def t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel
         add_transpose(qd, J_E[k, 3:], F_a[k], gain)
     closest, d_min, n_kept = -1, math.inf, 0
     F_l, F_r = np.zeros(3), np.zeros(3)
+    J_l, J_r = np.empty((3, J_E.shape[2])), np.empty((3, J_E.shape[2]))  # the witnesses' J_v
     if len(dist):
         d_min, keep, weights = select_pairs(dist, band)
         n_kept = len(keep)
         for t in range(len(keep)):
             i = keep[t]
             F = repulsion_speed(dist[i] - d, weights[t], eta, 0.0, floor, p1) * n_l[i]   # Eq 12
-            add_transpose(qd, witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]]), F, gain)
-            add_transpose(qd, witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]]), -F, gain)
+            witness_jacobian_into(J_l, J_E, p_E, 0, p_l[i], mask[row_l[i]])
+            witness_jacobian_into(J_r, J_E, p_E, 1, p_r[i], mask[row_r[i]])
+            add_transpose(qd, J_l, F, gain)
+            add_transpose(qd, J_r, -F, gain)
             if dist[i] == d_min and closest < 0:
                 closest, F_l, F_r = i, F, -F
     modes = np.zeros(2)
@@ -441,6 +452,7 @@ def vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, te
         add_damped_pinv(qd, J_E[k, 3:], v_att[k], damping)                      # Eq 21
     closest, d_min, n_kept = -1, math.inf, 0
     v_l, v_r = np.zeros(3), np.zeros(3)
+    J_l, J_r = np.empty((3, J_E.shape[2])), np.empty((3, J_E.shape[2]))  # the witnesses' J_v
     if len(dist):
         c1l, c2l = vp_apf_coefficients(en[0], eta, n, cap)
         c1r, c2r = vp_apf_coefficients(en[1], eta, n, cap)
@@ -450,8 +462,8 @@ def vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, te
             i = keep[t]
             s_l = repulsion_speed(dist[i] - d, weights[t], c1l, c2l, floor, p1)  # Eq 19–20
             s_r = repulsion_speed(dist[i] - d, weights[t], c1r, c2r, floor, p1)
-            J_l = witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]])
-            J_r = witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]])
+            witness_jacobian_into(J_l, J_E, p_E, 0, p_l[i], mask[row_l[i]])
+            witness_jacobian_into(J_r, J_E, p_E, 1, p_r[i], mask[row_r[i]])
             add_damped_pinv(qd, J_l, s_l * n_l[i], damping)                     # Eq 22
             add_damped_pinv(qd, J_r, -s_r * n_l[i], damping)
             if dist[i] == d_min and closest < 0:

@@ -14,7 +14,7 @@ import numpy as np
 
 from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, command_with,
                              jit, repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
-                             vp_apf_attraction, vp_apf_coefficients, witness_jacobian)
+                             vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
 S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED = range(9)
@@ -233,8 +233,8 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
             closest = t
         s_l = repulsion_speed(dist[i] - d, weights[t], c1l, c2l, floor, p1)           # Eq 19–20
         s_r = repulsion_speed(dist[i] - d, weights[t], c1r, c2r, floor, p1)
-        J_w[t] = witness_jacobian(J_E, p_E, 0, p_l[i], mask[row_l[i]])
-        J_w[m + t] = witness_jacobian(J_E, p_E, 1, p_r[i], mask[row_r[i]])
+        witness_jacobian_into(J_w[t], J_E, p_E, 0, p_l[i], mask[row_l[i]])
+        witness_jacobian_into(J_w[m + t], J_E, p_E, 1, p_r[i], mask[row_r[i]])
         V_w[t], V_w[m + t] = s_l * n_l[i], -s_r * n_l[i]
         if circulation > 0.0:
             # Mirror-image tangential speeds about the axis the pair was given when it came into range.
@@ -305,12 +305,12 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
 
 @jit
 def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D, targets,
-                     plan_flags, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
+                     plan_flags, mem, prm, u, tel, limits, u_given):
     """`vp_apf_plus_law` and the command, unless an arm is stalled and no disturbance was given yet
     (then nothing is commanded: the caller draws u, restores mem and calls again with u_given).
     mem holds the memory's current values on entry (Drake's discrete update starts from a copy of
     the state) and its next ones on return. Returns (q̇, stalled_left, stalled_right, commanded)."""
-    nq = limits[5]
+    arm_of_v, q_lower, q_upper, nq = limits[0], limits[2], limits[3], limits[5]
     mem_old = mem.copy()
     qd, stalled_l, stalled_r = vp_apf_plus_law(q, desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
                                                on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, prm, q_lower,
@@ -323,11 +323,11 @@ def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, ma
 
 @jit
 def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags,
-                         mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given):
+                         mem, prm, u, tel, limits, u_given):
     """`vp_apf_plus_step` on the compiled path's geometry, in one call."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
     return vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D,
-                            targets, plan_flags, mem, prm, q_lower, q_upper, arm_of_v, u, tel, limits, u_given)
+                            targets, plan_flags, mem, prm, u, tel, limits, u_given)
 
 
 @jit

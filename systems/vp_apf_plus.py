@@ -281,7 +281,7 @@ class VpApfPlusController(VpApfController):
             geometry, step = self._geometry(context, q), kernels_plus.vp_apf_plus_step
         mem = discrete_state.get_mutable_value(self._mem_index)
         args = (q, desired, *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D, plan.targets,
-                plan.flags, mem, self._params, self._q_lower, self._q_upper, self._arm_of_v)
+                plan.flags, mem, self._params)
         _, stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
         if not commanded:
             # Algorithm 1 (as VP-APF) for the stalled arms; the step is a function of its inputs, so it
