@@ -132,13 +132,17 @@ def run_compare(args) -> int:
     from diagrams.simulation import build_simulation
     base = _scenario(args)
     name = base.description or "custom"
+    from diagrams.progress import progress
     rows, traces = [], {}
-    for method in COMPARE_METHODS:
-        sc = _scenario(args)
-        sc.method = method
-        sim = build_simulation(sc)
-        rows.append(sim.run())
-        traces[method] = trace(sim)
+    with progress(len(COMPARE_METHODS), "method", desc="compare") as shown:
+        for method in COMPARE_METHODS:
+            shown.set_postfix_str(method)
+            sc = _scenario(args)
+            sc.method = method
+            sim = build_simulation(sc)
+            rows.append(sim.run())
+            traces[method] = trace(sim)
+            shown.update(1)
     print(f"scenario {name}: goal error and reached are left/right; distances in m, wall time in s")
     print(markdown_table(rows))
     if args.json:

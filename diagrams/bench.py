@@ -15,7 +15,6 @@ Every task is a pure function of (seed, family, index), so results do not depend
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -274,19 +273,16 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
         import multiprocessing as mp
         pool = mp.get_context("spawn").Pool(workers)
         it = pool.imap(run_task, jobs)
+    from diagrams.progress import progress as bar
     try:
-        for k, r in enumerate(it, 1):
-            results.extend(r)
-            if progress:
-                done = int(30 * k / len(jobs))
-                sys.stderr.write(f"\r[{'#' * done}{'.' * (30 - done)}] {k}/{len(jobs)} tasks")
-                sys.stderr.flush()
+        with bar(len(jobs), "task", progress, desc="bench") as shown:
+            for r in it:
+                results.extend(r)
+                shown.update(1)
     finally:
         if pool is not None:
             pool.close()
             pool.join()
-    if progress:
-        sys.stderr.write("\n")
     return {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
             "settings": [f"{b}.{k}={v}" for b, k, v in settings],
             "methods": summarize(results, methods), "tasks": results}

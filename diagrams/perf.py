@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 import os
 import platform
-import sys
 import time
 
 import numpy as np
@@ -114,16 +113,15 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
     for m in RUNS:  # warm-up: imports, first-call costs, caches
         _one(scenario, m, duration=0.5, recorded=recorded)
     runs = {m: [] for m in RUNS}
-    for r in range(repeat):
-        # Interleaved, and in an order rotated every repeat, so that drifts of the machine (this VM's
-        # speed wanders by up to 2× over minutes) hit every method alike.
-        for m in RUNS[r % len(RUNS):] + RUNS[:r % len(RUNS)]:
-            runs[m].append(_one(scenario, m, recorded=recorded))
-            if progress:
-                sys.stderr.write(f"\rrepeat {r + 1}/{repeat} {m:32s}")
-                sys.stderr.flush()
-    if progress:
-        sys.stderr.write("\n")
+    from diagrams.progress import progress as bar
+    with bar(repeat * len(RUNS), "run", progress, desc="perf") as shown:
+        for r in range(repeat):
+            # Interleaved, and in an order rotated every repeat, so that drifts of the machine (this
+            # VM's speed wanders by up to 2× over minutes) hit every method alike.
+            for m in RUNS[r % len(RUNS):] + RUNS[:r % len(RUNS)]:
+                shown.set_postfix_str(f"repeat {r + 1}/{repeat} {m}")
+                runs[m].append(_one(scenario, m, recorded=recorded))
+                shown.update(1)
     out = {"scenario": scenario, "repeat": repeat,
            "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version()},
