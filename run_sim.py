@@ -2,7 +2,7 @@
 
 Usage:
   python run_sim.py [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
-                    [--json PATH] [--plots DIR] [--meshcat] [--record PATH.html]
+                    [--json PATH] [--format text|json] [--plots DIR] [--meshcat] [--record PATH.html]
   python run_sim.py [SCENARIO] --compare [--plots DIR] [--json PATH]
   python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--set BLOCK.FIELD=VALUE]
                           [--json PATH] [--plots DIR]
@@ -11,8 +11,9 @@ Usage:
 
 SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
 the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
-browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. The metrics are
-printed and, with --json, written to a file. --compare runs hold, quintic, t_apf, vp_apf,
+browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. A run prints a
+short summary (--format json: its metrics as JSON, for scripts) and, with --json, writes the metrics
+to a file. --compare runs hold, quintic, t_apf, vp_apf,
 vp_apf_plus and diffik_qp on the scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and
 14 into --plots (default out/). `bench` is the randomized safety benchmark, `perf` the speed one.
 
@@ -39,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--json", type=Path, help="write the metrics to this file")
+    p.add_argument("--format", choices=("text", "json"), default="text",
+                   help="what a run prints: a summary for people (default) or its metrics as JSON")
     p.add_argument("--plots", type=Path, help="write plots into this folder")
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat on localhost, wait for Ctrl-C")
     p.add_argument("--record", type=Path, help="save a self-contained HTML replay of the run")
@@ -65,6 +68,29 @@ def _scenario(args):
     return sc
 
 
+def summary(m: dict, json_path: Path | None = None) -> str:
+    """A run's metrics for people: a few aligned lines."""
+    d, dmin = m["safety_distance_m"], m["min_distance_m"]
+    verdict = "COLLIDED" if m["collided"] else ("VIOLATED" if m["safety_violated"] else "kept")
+    lines = [("scenario", f"{m['scenario']}, method {m['method']}"
+              + (f" ({m['backend']} geometry)" if m.get("backend") else "") + f", seed {m['seed']}"),
+             ("min distance", f"{dmin:.4f} m against d = {d:.3f} m: {verdict}")]
+    for side in ("left", "right"):
+        if m["reached"][side]:
+            lines.append((f"{side} arm", f"reached its goal at {m['time_to_goal_s'][side]:.2f} s"))
+        else:
+            lines.append((f"{side} arm", f"not reached: {m['goal_error_m'][side]:.3f} m from its goal"))
+    if m.get("yielded"):
+        lines.append(("yielded", f"the {m['yielded']} arm gave way"))
+    step = m.get("controller_step_us")
+    lines.append(("iterations", f"{m['iterations']} ({m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.2f} s"
+                  + (f", update {step['median']:.0f} µs median" if step else "") + ")"))
+    if json_path:
+        lines.append(("metrics", str(json_path)))
+    width = max(len(k) for k, _ in lines)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in lines)
+
+
 def _write_json(path: Path, data) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -84,9 +110,9 @@ def run_single(args) -> int:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
     sim = build_simulation(sc, meshcat=meshcat)
     metrics = sim.run()
-    print(json.dumps(metrics, indent=2))
     if args.json:
         _write_json(args.json, metrics)
+    print(json.dumps(metrics, indent=2) if args.format == "json" else summary(metrics, args.json))
     if args.plots:
         from diagrams.plots import plot_single
         for f in plot_single(sim, args.plots):

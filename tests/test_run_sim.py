@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"scenario", "method", "seed", "sim_time_s", "wall_time_s", "safety_distance_m", "min_distance_m",
         "final_distance_m", "collided", "safety_violated", "goal_tolerance_m", "goal_error_m", "reached",
         "time_to_goal_s", "iterations", "controller_step_us", "max_joint_speed_rad_s", "max_joint_torque_nm",
-        "yielded"}
+        "yielded", "backend"}
 
 
 def cli(*args):
@@ -41,6 +41,30 @@ class TestCli(unittest.TestCase):
         self.assertEqual(set(m["goal_error_m"]), {"left", "right"})
         self.assertGreater(m["goal_error_m"]["left"], 0.5)
         self.assertEqual(m["iterations"], 100)
+
+    def test_a_run_prints_a_summary_and_json_on_request(self):
+        r = cli("crossing", "--method", "vp_apf", "--duration", "3")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        import re
+        lines = dict(re.split(r"\s{2,}", line, maxsplit=1) for line in r.stdout.strip().splitlines())
+        self.assertIn("crossing, method vp_apf (compiled geometry)", lines["scenario"])
+        self.assertRegex(lines["min distance"], r"^0\.1\d{3} m against d = 0\.100 m: kept$")
+        self.assertRegex(lines["left arm"], r"^reached its goal at \d+\.\d\d s$")
+        r = cli("crossing", "--method", "hold", "--duration", "0.2", "--format", "json")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        m = json.loads(r.stdout)
+        self.assertEqual(m["method"], "hold")
+        self.assertIsNone(m["backend"])
+
+    def test_summary_marks_a_violation_and_a_collision(self):
+        m = {"scenario": "s", "method": "quintic", "seed": 0, "safety_distance_m": 0.1, "min_distance_m": 0.05,
+             "collided": False, "safety_violated": True, "reached": {"left": True, "right": False},
+             "time_to_goal_s": {"left": 1.5, "right": None}, "goal_error_m": {"left": 0.0, "right": 0.2},
+             "iterations": 10, "sim_time_s": 1.0, "wall_time_s": 0.1, "controller_step_us": None, "yielded": None}
+        self.assertIn("VIOLATED", run_sim.summary(m))
+        self.assertIn("not reached: 0.200 m from its goal", run_sim.summary(m))
+        m.update(min_distance_m=-0.01, collided=True)
+        self.assertIn("COLLIDED", run_sim.summary(m))
 
     def test_bad_input_is_one_line_and_exit_2(self):
         import tempfile
