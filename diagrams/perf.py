@@ -55,14 +55,14 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
 
 
 def _build_floor(sc, times, desired):
-    """vp_apf's diagram with `_DrakeCallsOnly` in the law's place (see the module docstring)."""
+    """vp_apf's diagram with `_PortsOnly` in the law's place (see the module docstring)."""
     from pydrake.systems.framework import DiagramBuilder
     from diagrams.simulation import assemble
     from diagrams.station import add_dual_arm_station
     builder = DiagramBuilder()
     station = add_dual_arm_station(builder, sc)
     goals = np.array([sc.goal_left, sc.goal_right])
-    law = builder.AddNamedSystem("floor", _DrakeCallsOnly(
+    law = builder.AddNamedSystem("floor", _PortsOnly(
         desired.T, station.plant, station.arms, goals, sc.safety_distance, sc.control_period,
         sc.goal_tolerance, station.q0, sc.vp_apf))
     law.bind_geometry(station.scene_graph.model_inspector())
@@ -72,7 +72,7 @@ def _build_floor(sc, times, desired):
     return assemble(builder, station, sc, law)
 
 
-class _DrakeCallsOnly(VpApfController):
+class _PortsOnly(VpApfController):
     """A benchmark instrument, not a controller: the port reads and state writes of one vp_apf
     update, none of its geometry or arithmetic; the desired state is replayed from `recorded`
     (rows per control period)."""

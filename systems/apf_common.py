@@ -45,6 +45,7 @@ MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = (kernels.MODE_FREE, ke
                                                            kernels.MODE_DISTURBED, kernels.MODE_REACHED)
 MODE_COLUMNS = (TELEMETRY.index("mode_left"), TELEMETRY.index("mode_right"))
 GOAL_ERROR_COLUMNS = (TELEMETRY.index("goal_error_left"), TELEMETRY.index("goal_error_right"))
+assert MODE_COLUMNS[0] == kernels.TEL_MODE and GOAL_ERROR_COLUMNS[0] == kernels.TEL_GOAL_ERROR
 _KV = JacobianWrtVariable.kV
 BACKENDS = ("auto", "compiled", "scene_graph")
 

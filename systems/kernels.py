@@ -30,7 +30,8 @@ from numba import njit
 jit = njit(cache=True)
 
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
-TELEMETRY_SIZE = 25
+TELEMETRY_SIZE = 25  # the columns of apf_common.TELEMETRY; these two are read back here:
+TEL_MODE, TEL_GOAL_ERROR = 20, 22  # mode_left (then _right), goal_error_left (then _right)
 
 
 # -- small vector helpers ---------------------------------------------------------------------------
@@ -267,14 +268,6 @@ def witness_jacobian_into(J, J_E, p_E, k, p, mask_row):
 
 
 @jit
-def witness_jacobian(J_E, p_E, k, p, mask_row):
-    """`witness_jacobian_into` a new (3, nv) array."""
-    J = np.empty((3, J_E.shape[2]))
-    witness_jacobian_into(J, J_E, p_E, k, p, mask_row)
-    return J
-
-
-@jit
 def repulsion_speed(rho, w, c1, c2, floor, p1):
     """Eq 19–20 (Eq 12 with c2 = 0): w a (c1/ρ² + c2 a), a = 1/ρ − 1/p1 (≥ 0), ρ ≥ floor."""
     rho = max(rho, floor)
@@ -283,19 +276,26 @@ def repulsion_speed(rho, w, c1, c2, floor, p1):
 
 
 @jit
-def add_damped_pinv(qd, J, v, damping):
-    """q̇ += J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22; finite at
-    singular poses)."""
-    n = J.shape[1]
+def gram(J):
+    """J Jᵀ of a 3 × n matrix."""
     A = np.zeros((3, 3))
     for i in range(3):
         for j in range(i, 3):
-            for c in range(n):
+            for c in range(J.shape[1]):
                 A[i, j] += J[i, c] * J[j, c]
             A[j, i] = A[i, j]
+    return A
+
+
+@jit
+def add_damped_pinv(qd, J, v, damping):
+    """q̇ += J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22; finite at
+    singular poses)."""
+    A = gram(J)
+    for i in range(3):
         A[i, i] += damping * damping
     x = solve_spd(A, v)
-    for c in range(n):
+    for c in range(J.shape[1]):
         qd[c] += J[0, c] * x[0] + J[1, c] * x[1] + J[2, c] * x[2]
 
 
@@ -323,7 +323,9 @@ def telemetry(tel, d_min, d, i, p_l, p_r, v_att, v_rep_l, v_rep_r, modes, en, m)
         tel[2:5], tel[5:8] = p_l[i], p_r[i]
         tel[14:17], tel[17:20] = v_rep_l, v_rep_r
     tel[8:11], tel[11:14] = v_att[0], v_att[1]
-    tel[20], tel[21], tel[22], tel[23], tel[24] = modes[0], modes[1], en[0], en[1], m
+    tel[TEL_MODE], tel[TEL_MODE + 1] = modes[0], modes[1]
+    tel[TEL_GOAL_ERROR], tel[TEL_GOAL_ERROR + 1] = en[0], en[1]
+    tel[24] = m
 
 
 @jit
@@ -370,7 +372,7 @@ def any_stalled(qd, tel, arm_of_v, stall_speed, disturbance_speed, tol):
     if disturbance_speed <= 0.0:
         return False
     for k in range(2):
-        if tel[22 + k] >= tol and stalled(qd, arm_of_v, k, stall_speed):
+        if tel[TEL_GOAL_ERROR + k] >= tol and stalled(qd, arm_of_v, k, stall_speed):
             return True
     return False
 

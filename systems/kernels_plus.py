@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, command_with,
-                             jit, repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
+                             gram, jit, repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
                              vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
@@ -66,11 +66,7 @@ def null_space_projector(J_E, arm_of_v):
     N = np.eye(nv)
     for k in range(2):
         J = J_E[k, 3:]
-        A = np.zeros((3, 3))
-        for i in range(3):
-            for j in range(3):
-                for c in range(nv):
-                    A[i, j] += J[i, c] * J[j, c]
+        A = gram(J)
         if _det3(A) > 1e-9 * (A[0, 0] + A[1, 1] + A[2, 2]) ** 3:
             A_inv = np.zeros((3, 3))
             for i in range(3):

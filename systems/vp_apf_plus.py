@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -78,7 +78,7 @@ class Plan:
     conflict: bool
     kind: str
 
-    flags: np.ndarray = None  # (a goal posture was found, the yielding arm or −1, conflict): the compiled law's
+    flags: np.ndarray = field(init=False, repr=False)  # derived: (goal posture found, yielding arm, conflict)
 
     def __post_init__(self):
         object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
@@ -100,7 +100,6 @@ class VpApfPlusController(VpApfController):
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
         n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
                          for a in arms for b in a.body_indices)
-        self._n_rows = n_rows
         P = params
         self._params = np.r_[self._params[:11], [  # VP-APF's Eq 18–23 parameters, then ours:
             P.posture_gain, P.track_error, P.path_acceleration, P.critical_clearance, P.limit_band, P.limit_gain,
