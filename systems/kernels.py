@@ -41,6 +41,12 @@ def _dot(x, y):
 
 
 @jit
+def _sub(x, y):
+    """x − y of two 3-vectors, as a tuple (no allocation)."""
+    return (x[0] - y[0], x[1] - y[1], x[2] - y[2])
+
+
+@jit
 def add_transpose(qd, J, F, gain):
     """q̇ += gain Jᵀ F (Khatib's mapping of a Cartesian force, Eq 14)."""
     for c in range(J.shape[1]):
@@ -154,7 +160,7 @@ def segment_closest(A, B, C, D):
     Case 1: the stationary point of Eq 8 when it lies inside both segments; otherwise the minimum
     lies on the border: cases 2–3, each end point against the other segment (its foot, clamped to
     the nearer end point). Parallel segments (Eq 8 singular) and points go straight to cases 2–3."""
-    u, v, w = B - A, D - C, A - C
+    u, v, w = _sub(B, A), _sub(D, C), _sub(A, C)
     a, b, c, d, e = _dot(u, u), _dot(u, v), _dot(v, v), _dot(u, w), _dot(v, w)
     det = a * c - b * b                                                  # Eq 8's determinant
     if det > 1e-12 * max(a * c, 1e-300):
@@ -237,19 +243,20 @@ def select_pairs(dist, band):
     """Which pairs repel, and their weights: those within `band` of the closest pair's distance,
     w = 1 − (d_i − d_min)/band (0: the single closest pair, Eq 19's p_j; inf: all, w = 1)."""
     d_min = dist.min()
-    keep, weights = [], []
+    keep, weights = np.empty(len(dist), np.int64), np.empty(len(dist))
+    m = 0
     for i in range(len(dist)):
         if band == 0.0:
-            if dist[i] == d_min and len(keep) == 0:
-                keep.append(i)
-                weights.append(1.0)
+            if dist[i] == d_min and m == 0:
+                keep[m], weights[m] = i, 1.0
+                m += 1
         elif band == math.inf:
-            keep.append(i)
-            weights.append(1.0)
+            keep[m], weights[m] = i, 1.0
+            m += 1
         elif dist[i] < d_min + band:
-            keep.append(i)
-            weights.append(1.0 - (dist[i] - d_min) / band)
-    return d_min, np.array(keep, np.int64), np.array(weights)
+            keep[m], weights[m] = i, 1.0 - (dist[i] - d_min) / band
+            m += 1
+    return d_min, keep[:m], weights[:m]
 
 
 @jit
