@@ -188,8 +188,10 @@ def _bench_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     p.add_argument("--set", action="append", metavar="BLOCK.FIELD=VALUE", default=[],
                    help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
-    p.add_argument("--json", type=Path)
+    p.add_argument("--json", type=Path, help="write the summary and every run's record here")
     p.add_argument("--plots", type=Path)
+    p.add_argument("--resume", action="store_true",
+                   help="skip the tasks already in the tasks file (next to --json, or out/bench.tasks.jsonl)")
     return p
 
 
@@ -202,9 +204,25 @@ def run_bench_cli(argv) -> int:
         settings = bench.parse_settings(args.set)
     except ValueError as e:
         raise ScenarioError(str(e)) from None
-    result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings)
+    tasks_file = bench.tasks_file_for(args.json)
+    try:
+        result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings,
+                                 tasks_file=tasks_file, resume=args.resume)
+    except bench.ResumeError as e:
+        raise ScenarioError(str(e)) from None
+    except KeyboardInterrupt:
+        print(f"interrupted: the finished tasks are in {tasks_file}; go on with the same command and --resume",
+              file=sys.stderr)
+        return 130
+    if result["resumed_tasks"]:
+        print(f"resumed: {result['resumed_tasks']} tasks read from {tasks_file}")
     if settings:
         print("settings: " + " ".join(result["settings"]))
+    failed = [r for r in result["tasks"] if "error" in r]
+    if failed:
+        r = failed[0]
+        print(f"{len(failed)} runs failed (the table's errors column), first: {r['family']} {r['index']} "
+              f"{r['method']}: {r['error']}", file=sys.stderr)
     print(bench.markdown(result))
     if args.json:
         _write_json(args.json, result)
@@ -239,10 +257,7 @@ def main(argv=None) -> int:
             return run_bench_cli(argv[1:])
         if argv[:1] == ["perf"]:
             return run_perf_cli(argv[1:])
-    except ScenarioError as e:
-        return _fail(str(e))
-    args = _parser().parse_args(argv)
-    try:
+        args = _parser().parse_args(argv)
         if args.list:
             print("scenarios: " + " ".join(builtin_scenarios()))
             print("methods:   " + " ".join(METHODS))
@@ -253,6 +268,7 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         return _fail(str(e))
     except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
         return 130
 
 

@@ -14,7 +14,9 @@ Every task is a pure function of (seed, family, index), so results do not depend
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -207,21 +209,33 @@ def apply_settings(scenario: Scenario, settings) -> Scenario:
     return scenario
 
 
+def _error_text(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
 def run_task(job) -> list[dict]:
-    """Worker: build the task (family, index) and run every method on it."""
+    """Worker: build the task (family, index) and run every method on it. A run that fails, for any
+    reason, is recorded with its error (`error`) instead of its metrics; the other runs go on."""
     global _SAMPLER
     import logging
     from diagrams.simulation import build_simulation
     logging.getLogger("drake").setLevel(logging.WARNING)  # the collision checker's INFO line per run
     seed, family, index, methods, duration, settings = job
     base = apply_settings(Scenario(duration=duration), settings)
-    if _SAMPLER is None:
-        _SAMPLER = _Sampler(base)
-    task = make_task(_SAMPLER, seed, family, index)
+    try:
+        if _SAMPLER is None:
+            _SAMPLER = _Sampler(base)
+        task = make_task(_SAMPLER, seed, family, index)
+    except Exception as e:  # no task: every method's run fails with the same error
+        return [{"family": family, "index": index, "method": m, "error": _error_text(e)} for m in methods]
     out = []
     for method in methods:
-        sim = build_simulation(task_scenario(base, task, method), check_reach=method == "quintic")
-        out.append(_record(sim, sim.run(), task))
+        try:
+            sim = build_simulation(task_scenario(base, task, method), check_reach=method == "quintic")
+            out.append(_record(sim, sim.run(), task))
+        except Exception as e:
+            out.append({"family": family, "index": index, "method": method, "error": _error_text(e)})
     return out
 
 
@@ -238,13 +252,15 @@ def summarize(records: list[dict], methods) -> dict:
     for m in methods:
         out[m] = {}
         for fam in FAMILIES:
-            rs = [r for r in records if r["method"] == m and r["family"] == fam]
-            if not rs:
+            runs = [r for r in records if r["method"] == m and r["family"] == fam]
+            if not runs:
                 continue
-            n = len(rs)
+            rs = [r for r in runs if "error" not in r]  # the rates are over the runs that completed
+            n = max(len(rs), 1)
             steps = [r["controller_step_us"] for r in rs if r["controller_step_us"]]
             out[m][fam] = {
-                "n": n,
+                "n": len(runs),
+                "error_rate": (len(runs) - len(rs)) / len(runs),
                 "collision_rate": sum(r["collided"] for r in rs) / n,
                 "safety_violation_rate": sum(r["safety_violated"] for r in rs) / n,
                 "reach_rate": sum(r["reached"] for r in rs) / n,
@@ -263,33 +279,113 @@ def summarize(records: list[dict], methods) -> dict:
     return out
 
 
-def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=()) -> dict:
-    jobs = [(seed, fam, i, tuple(methods), duration, tuple(settings)) for fam in FAMILIES for i in range(n)]
-    results = []
-    if workers <= 1:
+def task_key(record: dict) -> tuple:
+    return FAMILIES.index(record["family"]), record["index"]
+
+
+def tasks_file_for(json_path) -> "Path":
+    """Where `bench` appends each finished task (one JSON line each): next to --json, or out/."""
+    from pathlib import Path
+    if json_path is None:
+        return Path("out") / "bench.tasks.jsonl"
+    json_path = Path(json_path)
+    return json_path.with_name(json_path.stem + ".tasks.jsonl")
+
+
+class ResumeError(ValueError):
+    """A tasks file that --resume cannot continue (written by another benchmark)."""
+
+
+def _header(seed, methods, duration, settings) -> dict:
+    return {"bench": {"seed": seed, "methods": list(methods), "duration_s": duration,
+                      "settings": [f"{b}.{k}={v}" for b, k, v in settings]}}
+
+
+def read_tasks_file(path, header: dict) -> dict:
+    """The finished tasks of an earlier run of the same benchmark: {(family, index): records}. A line
+    cut short by a kill is ignored (that task runs again)."""
+    done = {}
+    with open(path) as f:
+        lines = f.read().splitlines()
+    if not lines:
+        return done
+    try:
+        first = json.loads(lines[0])
+    except json.JSONDecodeError:
+        first = None
+    if first != header:
+        raise ResumeError(f"--resume: {path} holds another benchmark ({lines[0][:120]}), not {json.dumps(header)}")
+    for line in lines[1:]:
+        try:
+            records = json.loads(line)["records"]
+        except (json.JSONDecodeError, KeyError, TypeError):
+            continue
+        if records:
+            done[task_key(records[0])] = records
+    return done
+
+
+def _ignore_sigint():
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+
+
+def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=(),
+              tasks_file=None, resume: bool = False) -> dict:
+    """Every method on n tasks per family. Each finished task is appended to `tasks_file` (one JSON line,
+    after a header line naming the benchmark) as it completes; with `resume`, the tasks already there
+    are not run again. The result does not depend on workers or resumes (timings aside)."""
+    header = _header(seed, methods, duration, settings)
+    done = {}
+    if tasks_file is not None and resume and os.path.exists(tasks_file):
+        done = read_tasks_file(tasks_file, header)
+    keys = [(FAMILIES.index(fam), i) for fam in FAMILIES for i in range(n)]
+    done = {k: v for k, v in done.items() if k in set(keys)}
+    jobs = [(seed, FAMILIES[f], i, tuple(methods), duration, tuple(settings)) for f, i in keys if (f, i) not in done]
+    sink = None
+    if tasks_file is not None:
+        os.makedirs(os.path.dirname(os.path.abspath(tasks_file)), exist_ok=True)
+        sink = open(tasks_file, "w")
+        sink.write(json.dumps(header) + "\n")
+        for k in sorted(done):  # rewritten whole: a line cut short by a kill is dropped
+            sink.write(json.dumps({"records": done[k]}) + "\n")
+        sink.flush()
+    results = dict(done)
+    pool = None
+    if workers <= 1 or len(jobs) <= 1:
         it = map(run_task, jobs)
-        pool = None
     else:
         import multiprocessing as mp
-        pool = mp.get_context("spawn").Pool(workers)
-        it = pool.imap(run_task, jobs)
+        pool = mp.get_context("spawn").Pool(min(workers, len(jobs)), initializer=_ignore_sigint)
+        it = pool.imap_unordered(run_task, jobs)
     from diagrams.progress import progress as bar
     try:
-        with bar(len(jobs), "task", progress, desc="bench") as shown:
-            for r in it:
-                results.extend(r)
+        with bar(len(keys), "task", progress, desc="bench", initial=len(done)) as shown:
+            for records in it:
+                results[task_key(records[0])] = records
+                if sink is not None:
+                    sink.write(json.dumps({"records": records}) + "\n")
+                    sink.flush()
                 shown.update(1)
+    except BaseException:
+        if pool is not None:
+            pool.terminate()
+            pool = None
+        raise
     finally:
         if pool is not None:
             pool.close()
             pool.join()
+        if sink is not None:
+            sink.close()
+    records = [r for k in sorted(results) for r in results[k]]
     return {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
-            "settings": [f"{b}.{k}={v}" for b, k, v in settings],
-            "methods": summarize(results, methods), "tasks": results}
+            "settings": header["bench"]["settings"], "resumed_tasks": len(done),
+            "methods": summarize(records, methods), "tasks": records}
 
 
 def markdown(summary: dict) -> str:
-    cols = ["method", "family", "n", "collision", "violation", "reach", "one reached", "settled", "deadlock",
+    cols = ["method", "family", "n", "errors", "collision", "violation", "reach", "one reached", "settled", "deadlock",
             "min dist [m] p5/med",
             "time to goal [s] med", "path [m] med", "chatter med", "QP fails", "step µs med/p99"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -298,7 +394,7 @@ def markdown(summary: dict) -> str:
             md, tg, pl, ch, st = (s["min_distance_m"], s["time_to_goal_s"], s["path_length_m"], s["chatter"],
                                   s["controller_step_us"])
             lines.append("| " + " | ".join([
-                m, fam, str(s["n"]), f"{s['collision_rate']:.2f}", f"{s['safety_violation_rate']:.2f}",
+                m, fam, str(s["n"]), f"{s['error_rate']:.2f}", f"{s['collision_rate']:.2f}", f"{s['safety_violation_rate']:.2f}",
                 f"{s['reach_rate']:.2f}", f"{s['one_reached_rate']:.2f}", f"{s['settled_rate']:.2f}",
                 f"{s['deadlock_rate']:.2f}",
                 f"{md['p5']:.3f}/{md['median']:.3f}" if md else "-", f"{tg['median']:.2f}" if tg else "-",
@@ -322,7 +418,7 @@ def plot(summary: dict, out_dir) -> list:
         fig, axes = plt.subplots(1, len(FAMILIES), figsize=(13, 4), sharey=True)
         for ax, fam in zip(axes, FAMILIES):
             data = [[r[key] for r in summary["tasks"] if r["method"] == m and r["family"] == fam
-                     and r[key] is not None] for m in methods]
+                     and r.get(key) is not None] for m in methods]
             ax.boxplot([d if d else [math.nan] for d in data], tick_labels=methods)
             if key == "min_distance_m":
                 ax.axhline(summary["safety_distance_m"], color="k", ls="--", lw=1)

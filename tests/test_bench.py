@@ -96,13 +96,99 @@ class TestBenchRun(unittest.TestCase):
             for fam, metrics in fams.items():
                 self.assertLessEqual(METRICS, set(metrics), (m, fam))
         self.assertEqual(len(data["tasks"]), 4 * len(bench.FAMILIES) * len(bench.BENCH_METHODS))
-
-        def strip(d):  # timings are measurements, everything else must match exactly
-            d = json.loads(json.dumps(d))
-            for fams in d["methods"].values():
-                for metrics in fams.values():
-                    metrics.pop("controller_step_us")
-            for t in d["tasks"]:
-                t.pop("controller_step_us")
-            return d
         self.assertEqual(strip(out[1]), strip(out[2]))
+
+
+def strip(d):
+    """A bench JSON without its timings (measurements) and resume count: everything else must match."""
+    d = json.loads(json.dumps(d))
+    d.pop("resumed_tasks", None)
+    for fams in d["methods"].values():
+        for metrics in fams.values():
+            metrics.pop("controller_step_us")
+    for t in d["tasks"]:
+        t.pop("controller_step_us", None)
+    return d
+
+
+class TestBenchLosesNothing(unittest.TestCase):
+    """Killed mid-run (SIGINT, SIGKILL) and resumed, `bench` gives the table of an uninterrupted run."""
+
+    ARGS = ["bench", "--n", "3", "--seed", "5", "--methods", "quintic", "t_apf", "--duration", "1.0"]
+
+    def _bench(self, json_path, *extra, workers=1):
+        return [sys.executable, str(ROOT / "run_sim.py"), *self.ARGS, "--workers", str(workers),
+                "--json", str(json_path), *extra]
+
+    def _interrupted(self, json_path, sig, workers):
+        """Start the bench, wait for two finished tasks in its tasks file, send `sig`."""
+        import signal
+        import time
+        tasks = bench.tasks_file_for(json_path)
+        p = subprocess.Popen(self._bench(json_path, workers=workers), cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and p.poll() is None:
+            if tasks.exists() and len(tasks.read_text().splitlines()) >= 3:  # header + two tasks
+                break
+            time.sleep(0.05)
+        self.assertIsNone(p.poll(), "the bench ended before it could be interrupted")
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=120)
+        if sig == signal.SIGINT:
+            self.assertEqual(p.returncode, 130, err[-2000:])
+            self.assertNotIn("Traceback", err)
+            self.assertIn(str(tasks), err)
+            self.assertIn("--resume", err)
+        self.assertFalse(json_path.exists())  # nothing pretends to be the full result
+        done = len(tasks.read_text().splitlines()) - 1
+        self.assertGreaterEqual(done, 2)
+        self.assertLess(done, 9)
+        return done
+
+    def test_interrupt_and_resume(self):
+        import signal
+        with tempfile.TemporaryDirectory() as d:
+            full = Path(d) / "full.json"
+            r = subprocess.run(self._bench(full), capture_output=True, text=True, cwd=ROOT, timeout=600)
+            self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+            expected = strip(json.loads(full.read_text()))
+            for sig, workers in ((signal.SIGINT, 2), (signal.SIGKILL, 1)):
+                with self.subTest(sig.name):
+                    path = Path(d) / f"{sig.name}.json"
+                    done = self._interrupted(path, sig, workers)
+                    r = subprocess.run(self._bench(path, "--resume"), capture_output=True, text=True, cwd=ROOT,
+                                       timeout=600)
+                    self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+                    self.assertIn(f"resumed: {done} tasks", r.stdout)
+                    self.assertEqual(strip(json.loads(path.read_text())), expected)
+
+    def test_resume_refuses_another_benchmark(self):
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "b.json"
+            bench.tasks_file_for(path).write_text(json.dumps(bench._header(9, ["quintic"], 1.0, ())) + "\n")
+            r = subprocess.run(self._bench(path, "--resume"), capture_output=True, text=True, cwd=ROOT, timeout=300)
+            self.assertEqual(r.returncode, 2)
+            self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+            self.assertIn("another benchmark", r.stderr)
+
+
+class TestFailedRuns(unittest.TestCase):
+    def test_a_failing_run_is_recorded_and_counted(self):
+        records = [{"family": "free", "index": 0, "method": "vp_apf", "error": "RuntimeError: boom"},
+                   {"family": "free", "index": 1, "method": "vp_apf", "min_distance_m": 0.1, "collided": False,
+                    "safety_violated": False, "reached": True, "one_reached": True, "settled": True,
+                    "deadlock": False, "time_to_goal_s": 2.0, "path_length_m": 1.0, "chatter": 1.0,
+                    "qp_failure_steps": None, "controller_step_us": None}]
+        s = bench.summarize(records, ["vp_apf"])["vp_apf"]["free"]
+        self.assertEqual(s["n"], 2)
+        self.assertEqual(s["error_rate"], 0.5)
+        self.assertEqual(s["reach_rate"], 1.0)  # over the runs that completed
+        self.assertIn("| 2 | 0.50 |", bench.markdown({"methods": {"vp_apf": {"free": s}}}))
+
+    def test_run_task_records_the_error(self):
+        from unittest import mock
+        with mock.patch("diagrams.simulation.build_simulation", side_effect=RuntimeError("FCL failed\nmore")):
+            out = bench.run_task((3, "free", 0, ("quintic", "t_apf"), 0.1, ()))
+        self.assertEqual([r["method"] for r in out], ["quintic", "t_apf"])
+        self.assertEqual(out[0]["error"], "RuntimeError: FCL failed")
