@@ -17,7 +17,8 @@ to a file. --compare runs hold, quintic, t_apf, vp_apf,
 vp_apf_plus and diffik_qp on the scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and
 14 into --plots (default out/). `bench` is the randomized safety benchmark, `perf` the speed one.
 
-Exit codes: 0 success, 2 bad input (one line on stderr naming the problem).
+Exit codes: 0 success, 2 bad input, 1 a run that Drake could not finish, 130 interrupted (each error
+one line on stderr naming the problem).
 """
 
 from __future__ import annotations
@@ -110,6 +111,10 @@ def run_single(args) -> int:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
     sim = build_simulation(sc, meshcat=meshcat)
     metrics = sim.run()
+    if any(metrics["distance_fallbacks"].values()):
+        counts = ", ".join(f"{n} in the {k.replace('_', ' ')}" for k, n in metrics["distance_fallbacks"].items() if n)
+        print(f"note: SceneGraph's signed distance failed ({counts}: touching capsules in one plane); Section "
+              "3.1's exact capsule distance stood in there", file=sys.stderr)
     if args.json:
         _write_json(args.json, metrics)
     print(json.dumps(metrics, indent=2) if args.format == "json" else summary(metrics, args.json))
@@ -270,6 +275,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except RuntimeError as e:  # diagrams.simulation.SimulationError: Drake stopped the run
+        print(f"error: {str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -51,6 +51,12 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     else:
         iterations = n_updates
     d = logs["min_distance"].data()[0]
+    # Samples (clearance monitor) and updates (a law's SceneGraph path) where SceneGraph's distance query
+    # threw and Section 3.1's capsule distance stood in.
+    fallbacks = {"clearance_monitor": int(logs["min_distance"].data()[1].sum())}
+    if "telemetry" in logs:
+        from systems.apf_common import TELEMETRY
+        fallbacks["law"] = int(logs["telemetry"].data()[TELEMETRY.index("distance_fallback")].sum())
     tau = logs["torque"].data()
     steps = getattr(sim.controller, "step_times_us", None)
     step_us = None
@@ -66,6 +72,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "wall_time_s": _round(wall_time_s, 4),
         "safety_distance_m": sc.safety_distance,
         "min_distance_m": _round(min_d),
+        "distance_fallbacks": fallbacks,
         "final_distance_m": _round(d[-1]),
         "collided": bool(min_d < 0.0),
         "safety_violated": bool(min_d < sc.safety_distance - 1e-3),

@@ -88,6 +88,10 @@ def check_goals(station: DualArmStation, scenario: Scenario) -> dict:
     return solutions
 
 
+class SimulationError(RuntimeError):
+    """A run that Drake could not finish: the message says when and why, in one line."""
+
+
 @dataclass
 class Simulation:
     scenario: Scenario
@@ -103,14 +107,35 @@ class Simulation:
         if self.visualizer is not None:
             self.visualizer.StartRecording(False)
         with _quiet_c_stdout():
-            self.simulator.Initialize()
-            t0 = time.perf_counter()
-            self.simulator.AdvanceTo(duration)
+            try:
+                self.simulator.Initialize()
+                t0 = time.perf_counter()
+                self.simulator.AdvanceTo(duration)
+            except RuntimeError as e:
+                raise SimulationError(self._failure(e)) from None
             wall = time.perf_counter() - t0
         if self.visualizer is not None:
             self.visualizer.StopRecording()
             self.visualizer.PublishRecording()
         return compute_metrics(self, wall, duration)
+
+    def _failure(self, e: RuntimeError) -> str:
+        """One line for a run that Drake stopped: the time, the failing geometry pairs if a distance
+        query is what failed, and Drake's message."""
+        from systems.clearance_monitor import candidate_pairs, failing_pairs
+        ctx = self.simulator.get_context()
+        lines = [x.strip() for x in str(e).strip().splitlines() if x.strip()]
+        where = f"the run failed at t = {ctx.get_time():.4f} s"
+        sg = self.station.scene_graph
+        try:
+            query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx))
+            inspector = sg.model_inspector()
+            bad = failing_pairs(query, inspector, candidate_pairs(inspector))
+        except RuntimeError:
+            bad = []
+        if bad:
+            where += f" (SceneGraph's signed distance fails for {', '.join(bad)})"
+        return f"{where}: {lines[-1] if lines else type(e).__name__}"
 
     def logs(self) -> dict:
         ctx = self.simulator.get_context()

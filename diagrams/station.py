@@ -184,8 +184,8 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
         builder.Connect(pick_gravity.get_output_port(), total.get_input_port(1))
         builder.Connect(total.get_output_port(), plant.get_actuation_input_port(arm.instance))
 
-    monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(arm_geometry=_arm_geometry_if_needed(
-        plant, scene_graph, arms)))
+    monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(
+        scene_graph.model_inspector(), arm_geometry=_arm_geometry_if_needed(plant, scene_graph, arms)))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
     period = scenario.control_period
     loggers = {

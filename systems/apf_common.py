@@ -39,8 +39,9 @@ TELEMETRY = (["distance", "clearance"]
              + [f"p_{s}_m_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_att_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_rep_{s}_{c}" for s in ("left", "right") for c in "xyz"]
-             + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs"])
-assert len(TELEMETRY) == kernels.TELEMETRY_SIZE
+             + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs",
+                "distance_fallback"])
+assert len(TELEMETRY) == kernels.TELEMETRY_SIZE and TELEMETRY.index("distance_fallback") == kernels.TEL_FALLBACK
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = (kernels.MODE_FREE, kernels.MODE_REPULSING,
                                                            kernels.MODE_DISTURBED, kernels.MODE_REACHED)
 MODE_COLUMNS = (TELEMETRY.index("mode_left"), TELEMETRY.index("mode_right"))
@@ -120,6 +121,7 @@ class ApfLawBase(LeafSystem):
         self._is_left = None
         self._foreign = False
         self._chains = None
+        self._fallback_chains = None  # the SceneGraph path's stand-in where SceneGraph's query throws
         self.backend = None
         self.backend_reason = None
         self.step_times_us: list[float] = []
@@ -177,15 +179,15 @@ class ApfLawBase(LeafSystem):
         self._mask = np.array(masks)  # (rows, nv)
         self._is_left = [k == 0 for k in arm_of_row]
         self.backend, self.backend_reason = "scene_graph", None
-        if self._backend_wanted != "scene_graph":
-            try:
-                self._chains = read_serial_chains(plant, self._arms, inspector, row, self._mask)
-                self._chain_arrays = self._chains.arrays
-                self.backend = "compiled"
-            except NotRepresentable as e:
-                if self._backend_wanted == "compiled":
-                    raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
-                self.backend_reason = str(e)
+        try:
+            chains = read_serial_chains(plant, self._arms, inspector, row, self._mask)
+        except NotRepresentable as e:
+            if self._backend_wanted == "compiled":
+                raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
+            self.backend_reason, chains = str(e), None
+        self._fallback_chains = chains
+        if chains is not None and self._backend_wanted != "scene_graph":
+            self._chains, self._chain_arrays, self.backend = chains, chains.arrays, "compiled"
 
     def check_backend(self, diagram, scene_graph) -> None:
         """On the built diagram: the compiled path's capsule distances against SceneGraph's (1e-3 m);
@@ -198,16 +200,27 @@ class ApfLawBase(LeafSystem):
             if self._backend_wanted == "compiled":
                 raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
             self.backend, self.backend_reason, self._chains = "scene_graph", str(e), None
+            self._fallback_chains = None
 
     # -- the update -------------------------------------------------------------------------------
     def _goals_now(self, context) -> np.ndarray:
         return self._goal_port.Eval(context).reshape(2, 3) if self._goal_port.HasValue(context) else self._goals
 
-    def _geometry(self, context, q):
-        """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring)."""
-        if self._chains is not None:
-            return self._chains.geometry(q, self._bound)
-        return self._geometry_scene_graph(self._query_port.Eval(context), q)
+    def _geometry(self, context, q, tel):
+        """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring), on the
+        SceneGraph path. Where SceneGraph's query throws (touching capsules in one plane, Drake issue
+        18704), the step's geometry is Section 3.1's (the compiled chains) and `distance_fallback` is 1."""
+        try:
+            geometry = self._geometry_scene_graph(self._query_port.Eval(context), q)
+            tel[kernels.TEL_FALLBACK] = 0.0
+        except RuntimeError as e:
+            if self._fallback_chains is None:
+                raise RuntimeError(f"SceneGraph's signed distance failed in the {self.get_name()} law at "
+                                   f"t = {context.get_time():.4f} s and this robot has no Section 3.1 stand-in "
+                                   f"({self.backend_reason}): {str(e).strip().splitlines()[-1]}") from None
+            geometry = self._fallback_chains.geometry(q, self._bound)
+            tel[kernels.TEL_FALLBACK] = 1.0
+        return geometry
 
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
@@ -219,7 +232,7 @@ class ApfLawBase(LeafSystem):
             qd, commanded = self._compiled_law(q, goals, self._chain_arrays, self._bound, self._mask, self._params,
                                                tel, desired, self._limits)
         else:
-            qd, commanded = self._law(goals, *self._geometry(context, q), self._mask, self._params, tel), False
+            qd, commanded = self._law(goals, *self._geometry(context, q, tel), self._mask, self._params, tel), False
         if not commanded:
             self._finish(context, qd, tel)
             kernels.command_with(desired, qd, self._limits)

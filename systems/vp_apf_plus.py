@@ -277,7 +277,7 @@ class VpApfPlusController(VpApfController):
         if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
             geometry, step = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
         else:
-            geometry, step = self._geometry(context, q), kernels_plus.vp_apf_plus_step
+            geometry, step = self._geometry(context, q, tel), kernels_plus.vp_apf_plus_step
         mem = discrete_state.get_mutable_value(self._mem_index)
         args = (q, desired, *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D, plan.targets,
                 plan.flags, mem, self._params)
