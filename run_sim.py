@@ -92,6 +92,27 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in lines)
 
 
+def _writable(path: Path | None, option: str, folder: bool = False) -> None:
+    """Raise ScenarioError unless `path` (a file, or a folder with folder=True) can be written; checked
+    before any simulation starts, so that a long run is not lost at its end."""
+    if path is None:
+        return
+    target = path if folder else path.parent
+    if not folder and path.is_dir():
+        raise ScenarioError(f"{option} {str(path)!r} is a folder, not a file")
+    for above in (target, *target.parents):
+        if above.exists():
+            if not above.is_dir():
+                raise ScenarioError(f"{option} {str(path)!r}: {str(above)!r} is a file, not a folder")
+            break
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ScenarioError(f"{option} {str(path)!r}: cannot create folder {str(target)!r} ({e.strerror})") from None
+    if not os.access(target, os.W_OK | os.X_OK):
+        raise ScenarioError(f"{option} {str(path)!r}: folder {str(target)!r} is not writable")
+
+
 def _write_json(path: Path, data) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -101,6 +122,9 @@ def _write_json(path: Path, data) -> None:
 
 def run_single(args) -> int:
     sc = _scenario(args)
+    _writable(args.json, "--json")
+    _writable(args.plots, "--plots", folder=True)
+    _writable(args.record, "--record")
     from diagrams.simulation import build_simulation
     meshcat = None
     if args.meshcat or args.record:
@@ -162,6 +186,8 @@ def run_compare(args) -> int:
     from diagrams.plots import plot_compare, trace
     from diagrams.simulation import build_simulation
     base = _scenario(args)
+    _writable(args.json, "--json")
+    _writable(args.plots or Path("out"), "--plots", folder=True)
     name = base.description or "custom"
     from diagrams.progress import progress
     rows, traces = [], {}
@@ -203,13 +229,20 @@ def _bench_parser() -> argparse.ArgumentParser:
 def run_bench_cli(argv) -> int:
     from diagrams import bench
     args = _bench_parser().parse_args(argv)
-    if args.n < 1 or args.workers < 1 or not args.duration > 0:
-        raise ScenarioError("--n and --workers must be at least 1 and --duration positive")
+    if args.n < 1 or args.workers < 1:
+        raise ScenarioError("--n and --workers must be at least 1")
+    if args.seed < 0:
+        raise ScenarioError(f"--seed must be non-negative, got {args.seed}")
+    from diagrams.scenario import Scenario
+    validate(Scenario(duration=args.duration))  # a finite, positive --duration within the update limit
     try:
         settings = bench.parse_settings(args.set)
     except ValueError as e:
         raise ScenarioError(str(e)) from None
     tasks_file = bench.tasks_file_for(args.json)
+    _writable(args.json, "--json")
+    _writable(args.plots, "--plots", folder=True)
+    _writable(tasks_file, "the tasks file")
     try:
         result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings,
                                  tasks_file=tasks_file, resume=args.resume)
@@ -246,6 +279,7 @@ def run_perf_cli(argv) -> int:
     args = p.parse_args(argv)
     if args.repeat < 1:
         raise ScenarioError("--repeat must be at least 1")
+    _writable(args.json, "--json")
     result = perf.run_perf(args.repeat)
     print(f"machine: {result['machine']}")
     print(perf.markdown(result))

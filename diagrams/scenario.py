@@ -14,6 +14,8 @@ from pydrake.common.yaml import yaml_load_typed
 from systems.apf_params import DiffIkParams, TApfParams, VpApfParams, VpApfPlusParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
+# The longest run a scenario may ask for: a 1e-7 s control period would otherwise run for hours.
+MAX_UPDATES, MAX_STEPS = 10**6, 10**7  # control updates, plant steps
 METHODS = ("hold", "quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 
 
@@ -121,11 +123,13 @@ def _finite(name: str, xs, n: int) -> None:
 
 def _positive(name: str, x: float, allow_zero: bool = False) -> None:
     if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        raise ScenarioError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {x}")
+        raise ScenarioError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} finite number, got {x}")
 
 
 def validate(s: Scenario) -> None:
     """Checks that need no plant (reachability is checked where the plant is built)."""
+    if not 0 <= s.seed < 2**63:
+        raise ScenarioError(f"seed must be a non-negative integer below 2**63, got {s.seed}")
     if s.method not in METHODS:
         raise ScenarioError(f"unknown method {s.method!r} (one of: {', '.join(METHODS)})")
     for name in ("q0_left", "q0_right", "goal_left", "goal_right"):
@@ -135,6 +139,11 @@ def validate(s: Scenario) -> None:
     _positive("safety_distance", s.safety_distance, allow_zero=True)
     if s.control_period < s.time_step - 1e-12:
         raise ScenarioError(f"control_period {s.control_period} is shorter than time_step {s.time_step}")
+    for name, period, most in (("control_period", s.control_period, MAX_UPDATES), ("time_step", s.time_step, MAX_STEPS)):
+        if s.duration / period > most:
+            raise ScenarioError(f"duration {s.duration} s at {name} {period} s is {s.duration / period:.3g} steps, "
+                                f"more than {most:.0e}: shorten duration or lengthen {name} "
+                                f"(at least {s.duration / most:.3g} s)")
     _positive("pid.bandwidth", s.pid.bandwidth)
     _positive("pid.damping_ratio", s.pid.damping_ratio)
     _positive("pid.ki_ratio", s.pid.ki_ratio, allow_zero=True)

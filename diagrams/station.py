@@ -8,6 +8,7 @@ A controller plugs in by reading `station.state_output` (the plant's full state 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -148,6 +149,37 @@ class DualArmStation:
     loggers: dict
 
 
+def pid_time_step_bound(M, m, w: float, z: float) -> float:
+    """The largest plant step at which the joint PIDs are stable (s), at the mass matrix M.
+
+    The PIDs are k_p = m ω², k_d = 2 ζ ω m (m the apparent inertias), applied explicitly from the
+    state at the start of each step of the discrete plant (v⁺ = v + h M⁻¹ τ, q⁺ = q + h v⁺). The
+    closed loop M q̈ = −diag(m)(ω² q + 2ζω q̇) splits into modes of M⁻¹ diag(m)'s eigenvalues λ, each
+    q̈ = −λ(ω² q + 2ζω q̇). One step of a mode has the characteristic polynomial
+    z² − (2 − 2ζλωh − λω²h²) z + (1 − 2ζλωh); Jury's test gives stability iff
+        ζλωh < 1   and   λω²h² + 4ζλωh < 4,
+    i.e. h < min(1/(ζλω), 2(√(ζ²λ² + λ) − ζλ)/(λω)).
+    The binding mode is the largest λ."""
+    lam = float(np.max(np.linalg.eigvals(np.linalg.solve(M, np.diag(m))).real))
+    if not (w > 0 and lam > 0):
+        return math.inf
+    return min(1.0 / (z * lam * w) if z > 0 else math.inf,
+               2.0 * (math.sqrt(z * z * lam * lam + lam) - z * lam) / (lam * w))
+
+
+def check_pid_stability(M, M_diag, arms, scenario: Scenario) -> None:
+    """Refuse a plant step at which the joint PIDs are unstable (`pid_time_step_bound`), at the start pose."""
+    w, z = scenario.pid.bandwidth, scenario.pid.damping_ratio
+    for arm in arms:
+        i = arm.v_indices
+        h_max = pid_time_step_bound(M[np.ix_(i, i)], M_diag[i], w, z)
+        if scenario.time_step >= h_max:
+            raise ScenarioError(
+                f"time_step {scenario.time_step} s makes the {arm.name} arm's joint PIDs unstable "
+                f"(pid.bandwidth {w} rad/s, pid.damping_ratio {z}): it must be below {h_max:.3g} s, "
+                "or lower pid.bandwidth")
+
+
 def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArmStation:
     """Add plant, SceneGraph, PIDs, gravity feed-forward and loggers to `builder`."""
     plant, scene_graph = AddMultibodyPlant(
@@ -161,7 +193,9 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     # Apparent inertia of each joint with the others free, 1/(M⁻¹)_ii: with M_ii instead, joints 1
     # and 3 (nearly parallel axes at the start pose) get gains whose sum drives their weakly inert
     # difference mode unstable at a 1 ms step (seen as ±effort-limit chatter).
-    M_diag = 1.0 / np.diag(np.linalg.inv(plant.CalcMassMatrix(ctx)))
+    M = plant.CalcMassMatrix(ctx)
+    M_diag = 1.0 / np.diag(np.linalg.inv(M))
+    check_pid_stability(M, M_diag, arms, scenario)
 
     desired = builder.AddNamedSystem("desired_state", PassThrough(nq + nv))
     gravity = builder.AddNamedSystem(

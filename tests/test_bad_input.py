@@ -1,0 +1,231 @@
+"""No input ends in a traceback: settings that cannot work are refused with the reason, output paths
+are checked before anything runs, and a property test draws scenario files from the schema (valid
+and corrupted values, corrupted YAML) and runs `run_sim.main()` in-process: exit 0 or 2, and on 2
+one line on stderr."""
+
+import contextlib
+import dataclasses
+import io
+import json
+import math
+import tempfile
+import unittest
+from pathlib import Path
+
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+import run_sim
+from diagrams.scenario import METHODS, Scenario
+
+
+def main(*args):
+    """run_sim.main in-process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = run_sim.main(list(args))
+    return rc, out.getvalue(), err.getvalue()
+
+
+class TestRefusedSettings(unittest.TestCase):
+    def _file(self, d, text):
+        p = Path(d) / "s.yaml"
+        p.write_text(text)
+        return str(p)
+
+    def assertOneLineError(self, args, needle):
+        rc, _, err = main(*args)
+        self.assertEqual(rc, 2, err)
+        self.assertEqual(len(err.strip().splitlines()), 1, err)
+        self.assertTrue(err.startswith("error: "), err)
+        self.assertIn(needle, err)
+
+    def test_unstable_pid_step_is_refused_with_the_bound(self):
+        with tempfile.TemporaryDirectory() as d:
+            for text in ("time_step: 0.5\ncontrol_period: 0.5\n", "pid: {bandwidth: 5000.0}\n"):
+                with self.subTest(text):
+                    self.assertOneLineError(["--scenario-file", self._file(d, text)], "joint PIDs unstable")
+            rc, _, err = main("--scenario-file", self._file(d, "time_step: 0.002\ncontrol_period: 0.004\n"),
+                              "--duration", "0.05", "--method", "hold")
+            self.assertEqual(rc, 0, err)  # below the bound (3.4 ms at the paper's start pose)
+
+    def test_pid_bound_matches_the_discrete_loop(self):
+        """The bound against the scalar loop it is derived from: stable just below, unstable above."""
+        import numpy as np
+
+        from diagrams.station import pid_time_step_bound
+        w, z = 60.0, 2.0
+        for lam in (0.7, 1.0, 2.4):
+            h_max = pid_time_step_bound(np.eye(1) / lam, np.ones(1), w, z)  # M⁻¹ diag(m) = λ
+            for h, stable in ((0.98 * h_max, True), (1.02 * h_max, False)):
+                q, v = 1.0, 0.0
+                for _ in range(20000):
+                    v += h * -lam * (w * w * q + 2 * z * w * v)
+                    q += h * v
+                with self.subTest(lam=lam, h=h):
+                    self.assertEqual(abs(q) < 1.0, stable)
+
+    def test_too_many_updates_is_refused(self):
+        with tempfile.TemporaryDirectory() as d:
+            self.assertOneLineError(["--scenario-file", self._file(d, "control_period: 1.0e-7\ntime_step: 1.0e-7\n")],
+                                    "more than 1e+06")
+
+    def test_unwritable_outputs_are_refused_before_the_run(self):
+        with tempfile.TemporaryDirectory() as d:
+            blocker = Path(d) / "a_file"
+            blocker.write_text("keep me")
+            for option in ("--json", "--record"):
+                with self.subTest(option):
+                    self.assertOneLineError(["--duration", "0.05", option, str(blocker / "x")], "is a file, not a folder")
+            self.assertOneLineError(["--duration", "0.05", "--plots", str(blocker / "plots")], "is a file")
+            self.assertOneLineError(["--duration", "0.05", "--json", d], "is a folder")
+            self.assertEqual(blocker.read_text(), "keep me")  # nothing already written is lost
+            self.assertOneLineError(["bench", "--json", str(blocker / "b.json")], "is a file")
+            self.assertOneLineError(["bench", "--seed", "-1"], "--seed")
+            self.assertOneLineError(["bench", "--duration", "inf"], "duration")
+            self.assertOneLineError(["perf", "--json", str(blocker / "p.json")], "is a file")
+
+    def test_a_failed_run_keeps_an_earlier_json(self):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "m.json"
+            out.write_text('{"earlier": true}\n')
+            self.assertOneLineError(["--method", "fly", "--json", str(out)], "unknown method")
+            self.assertEqual(json.loads(out.read_text()), {"earlier": True})
+
+
+# -- the property test: scenario files drawn from the schema ----------------------------------------
+BAD_NUMBERS = [0.0, -1.0, 1e300, math.nan, math.inf, -math.inf, "abc", [1.0, 2.0], {"x": 1}, True]
+
+
+def _good(name, default):
+    """A valid value for a field (or at least a plausible one: the law's own checks may still refuse it)."""
+    if isinstance(default, bool):
+        return st.booleans()
+    if isinstance(default, int):
+        return st.integers(0, 50)
+    if isinstance(default, float):
+        if name == "duration":
+            return st.floats(0.01, 0.05)
+        if name in ("control_period", "time_step"):
+            return st.sampled_from([0.001, 0.002])
+        return st.floats(0.7, 1.5).map(lambda f: default * f) if default else st.just(default)
+    if isinstance(default, str):
+        return st.sampled_from({"method": list(METHODS), "backend": ["auto", "compiled", "scene_graph"],
+                                "leader": ["auto", "left", "right"]}.get(name, [default]))
+    if isinstance(default, list):
+        n = len(default)
+        return st.lists(st.floats(-0.05, 0.05), min_size=n, max_size=n).map(
+            lambda xs: [a + b for a, b in zip(default, xs)])
+    return st.just(default)
+
+
+def _bad(default):
+    """A corrupted value for a field of this default's type."""
+    if isinstance(default, list):
+        n = len(default)
+        return st.sampled_from([default[:-1], default + [0.0], [math.nan] * n, [math.inf] * n, ["a"] * n, 1.0, {}])
+    if isinstance(default, str):
+        return st.sampled_from(["nonsense", 1.0, [1], {"a": 1}])
+    if isinstance(default, bool):
+        return st.sampled_from(["maybe", 3, [True]])
+    if isinstance(default, int):
+        return st.sampled_from([-1, 2**70, "x", 1.5, math.nan])
+    return st.sampled_from(BAD_NUMBERS + [1e-12])
+
+
+SKIPPED = ("robot", "left_model", "right_model", "ee_frame", "description")
+
+
+def _fields(obj, prefix=()):
+    """(path, default) of every leaf field of the dataclass `obj`."""
+    for f in dataclasses.fields(obj):
+        default = getattr(obj, f.name)
+        if f.name in SKIPPED:
+            continue
+        if dataclasses.is_dataclass(default):
+            yield from _fields(default, prefix + (f.name,))
+        else:
+            yield prefix + (f.name,), default
+
+
+FIELDS = list(_fields(Scenario()))
+
+
+@st.composite
+def scenario_documents(draw):
+    """A scenario file: some fields with valid values, then none, one or two of them corrupted (a bad
+    value, an unknown key, a nested block that is not a mapping)."""
+    doc = {}
+    chosen = draw(st.lists(st.sampled_from(range(len(FIELDS))), max_size=6, unique=True))
+    for i in chosen:
+        path, default = FIELDS[i]
+        node = doc
+        for key in path[:-1]:
+            node = node.setdefault(key, {})
+        node[path[-1]] = draw(_good(path[-1], default))
+    for _ in range(draw(st.integers(0, 2))):
+        kind = draw(st.sampled_from(["value", "value", "value", "unknown key", "block"]))
+        path, default = FIELDS[draw(st.integers(0, len(FIELDS) - 1))]
+        node = doc
+        for key in path[:-1]:
+            node = node.setdefault(key, {}) if isinstance(node.get(key, {}), dict) else {}
+        if kind == "value":
+            node[path[-1]] = draw(_bad(default))
+        elif kind == "unknown key":
+            node["no_such_key"] = 1.0
+        elif path[:-1]:
+            doc[path[0]] = draw(st.sampled_from([1.0, [1.0], "abc"]))
+    return doc
+
+
+def _yaml(value) -> str:
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_yaml(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_yaml(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ".nan"
+        if math.isinf(value):
+            return ".inf" if value > 0 else "-.inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    return str(value)
+
+
+def _document(d: dict) -> str:
+    return "".join(f"{k}: {_yaml(v)}\n" for k, v in d.items())
+
+
+SCENARIO_TEXT = st.one_of(
+    scenario_documents().map(_document),
+    st.tuples(scenario_documents().map(_document), st.integers(0, 120),
+              st.sampled_from(["", "[", ": :", "\t- x", "{a", "\x00"])).map(lambda t: t[0][:t[1]] + t[2]),
+    st.text(max_size=40),
+)
+
+
+class TestScenarioFilesProperty(unittest.TestCase):
+    @settings(max_examples=150, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(SCENARIO_TEXT)
+    def test_exit_0_or_a_one_line_error(self, text):
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "s.yaml"
+            path.write_text(text)
+            rc, out, err = main("--scenario-file", str(path), "--duration", "0.03", "--json", str(Path(d) / "m.json"))
+        event(f"exit {rc}")
+        self.assertIn(rc, (0, 2), err)
+        if rc == 2:
+            lines = err.strip().splitlines()
+            self.assertEqual(len(lines), 1, err)
+            self.assertTrue(lines[0].startswith("error: "), err)
+        else:
+            self.assertIn("min distance", out)
+
+
+if __name__ == "__main__":
+    unittest.main()
