@@ -56,6 +56,23 @@ class TestCli(unittest.TestCase):
         self.assertEqual(m["method"], "hold")
         self.assertIsNone(m["backend"])
 
+    def test_same_scenario_and_seed_give_the_same_json(self):
+        """Determinism: two runs in one process, timings aside (the bench's worker and resume tests
+        cover processes)."""
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            for method in ("vp_apf", "vp_apf_plus", "diffik_qp"):
+                runs = []
+                for k in range(2):
+                    out = Path(d) / f"{method}{k}.json"
+                    self.assertEqual(run_sim.main(["crossing", "--method", method, "--duration", "2", "--seed", "4",
+                                                   "--json", str(out)]), 0)
+                    m = json.loads(out.read_text())
+                    m.pop("wall_time_s"), m.pop("controller_step_us")
+                    runs.append(m)
+                with self.subTest(method):
+                    self.assertEqual(runs[0], runs[1])
+
     def test_summary_marks_a_violation_and_a_collision(self):
         m = {"scenario": "s", "method": "quintic", "seed": 0, "safety_distance_m": 0.1, "min_distance_m": 0.05,
              "collided": False, "safety_violated": True, "reached": {"left": True, "right": False},

@@ -18,8 +18,9 @@ T = {name: i for i, name in enumerate(TELEMETRY)}
 
 
 def step_at(sim, q, goals=None):
-    """Run the law's discrete update once at plant positions q; returns (desired, telemetry)."""
-    root = sim.simulator.get_mutable_context()
+    """Run the law's discrete update once at plant positions q, in a context of its own (so that a
+    goals value fixed by one call is not seen by the next); returns (desired, telemetry)."""
+    root = sim.diagram.CreateDefaultContext()
     plant = sim.station.plant
     plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q)
     law = sim.controller
@@ -109,6 +110,25 @@ class TestVpApfSystem(unittest.TestCase):
                     desired, tel = step_at(self.sim, q, goals)
                     self.assertTrue(np.all(np.isfinite(desired)), desired)
                     self.assertTrue(np.all(np.isfinite(tel[2:])), tel)
+
+    def test_one_system_two_contexts_each_its_own_goals(self):
+        """No run state on the object: the goals port fixed in one context, not in the other."""
+        law, plant = self.sim.controller, self.sim.station.plant
+        q = self.sim.station.q0
+        goals = np.array([[0.3, -0.3, -0.2], [0.5, 0.3, -0.2]])
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, q)
+        p_E = np.array([a.ee_frame.CalcPoseInWorld(ctx).translation() for a in self.sim.station.arms])
+        default = np.array([self.sim.scenario.goal_left, self.sim.scenario.goal_right])
+        for order in ((goals, None), (None, goals)):  # whichever is asked first
+            for g in order:
+                _, tel = step_at(self.sim, q, g)
+                expected = np.linalg.norm((default if g is None else goals) - p_E, axis=1)
+                with self.subTest(fixed=g is not None):
+                    np.testing.assert_allclose(tel[[T["goal_error_left"], T["goal_error_right"]]], expected,
+                                               atol=1e-9)
+        self.assertEqual(law.GetInputPort("goals").HasValue(law.GetMyContextFromRoot(self.sim.simulator.get_context())),
+                         False)  # the simulator's own context was never touched
 
     def test_touching_shapes_with_nan_normal_give_finite_witnesses(self):
         from pydrake.geometry import SignedDistancePair
