@@ -75,7 +75,9 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     verdict = "COLLIDED" if m["collided"] else ("VIOLATED" if m["safety_violated"] else "kept")
     lines = [("scenario", f"{m['scenario']}, method {m['method']}"
               + (f" ({m['backend']} geometry)" if m.get("backend") else "") + f", seed {m['seed']}"),
-             ("min distance", f"{dmin:.4f} m against d = {d:.3f} m: {verdict}")]
+             ("min distance", f"{dmin:.4f} m against d = {d:.3f} m: {verdict}"
+              + (f" (started inside d, at {m['start_distance_m']:.4f} m)"
+                 if m.get("start_distance_m") is not None and m["start_distance_m"] < d else ""))]
     for side in ("left", "right"):
         if m["reached"][side]:
             lines.append((f"{side} arm", f"reached its goal at {m['time_to_goal_s'][side]:.2f} s"))

@@ -74,8 +74,10 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "min_distance_m": _round(min_d),
         "distance_fallbacks": fallbacks,
         "final_distance_m": _round(d[-1]),
+        "start_distance_m": _round(d[0]),
         "collided": bool(min_d < 0.0),
-        "safety_violated": bool(min_d < sc.safety_distance - 1e-3),
+        # From a start inside d, a law can only be asked not to come closer than it started.
+        "safety_violated": bool(min_d < min(sc.safety_distance, d[0]) - 1e-3),
         "goal_tolerance_m": tol,
         "goal_error_m": {s: _round(err[s][-1]) for s in err},
         "reached": reached,

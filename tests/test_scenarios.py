@@ -78,3 +78,32 @@ class TestScenarios(unittest.TestCase):
                     q = des[arm.q_indices]
                     self.assertTrue(np.all(np.abs(v) <= arm.v_limit[:, None] + 1e-9))
                     self.assertTrue(np.all(q >= arm.q_lower[:, None] - 1e-12) and np.all(q <= arm.q_upper[:, None] + 1e-12))
+
+
+class TestStartInsideTheSafetyDistance(unittest.TestCase):
+    """From a start 1 cm inside d, the avoiding laws move the arms apart and never closer than they
+    started (1 mm tolerance). T-APF, the paper's classical baseline, is the exception it reports: its
+    attraction through Jᵀ is not bounded by the repulsion (README)."""
+
+    def test_avoiding_laws_never_come_closer(self):
+        import logging
+        logging.getLogger("drake").setLevel(logging.ERROR)  # the QP peer's per-step "QP failed" warnings
+        for name in ("paper", "crossing"):
+            start = build_simulation(load_scenario(name)).run(0.0)["start_distance_m"]
+            for method in ("vp_apf", "vp_apf_plus", "diffik_qp"):
+                sc = load_scenario(name)
+                sc.method, sc.duration, sc.safety_distance = method, 4.0, start + 0.01
+                m = build_simulation(sc).run()
+                with self.subTest(name, method=method):
+                    self.assertAlmostEqual(m["start_distance_m"], start, delta=1e-9)
+                    self.assertGreaterEqual(m["min_distance_m"], start - 1e-3)
+                    self.assertFalse(m["safety_violated"])
+                    self.assertGreaterEqual(m["final_distance_m"], start - 1e-3)
+
+    def test_t_apf_from_inside_is_reported_as_violating(self):
+        start = build_simulation(load_scenario("paper")).run(0.0)["start_distance_m"]
+        sc = load_scenario("paper")
+        sc.method, sc.duration, sc.safety_distance = "t_apf", 4.0, start + 0.01
+        m = build_simulation(sc).run()
+        self.assertLess(m["min_distance_m"], start - 1e-3)
+        self.assertTrue(m["safety_violated"])
