@@ -417,10 +417,14 @@ def t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel
     zeta, eta, p1, gain, floor, band, d, tol = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7]
     qd = np.zeros(J_E.shape[2])
     F_a, en = np.zeros((2, 3)), np.zeros(2)
+    # Inside d (ρ < 0), where Eq 11–12 are undefined, the attraction waits: the repulsion alone moves
+    # the arms apart first (README, how we read the paper).
+    inside = len(dist) > 0 and dist.min() < d
     for k in range(2):
         F_a[k] = zeta * (goals[k] - p_E[k])                              # Eq 10
         en[k] = _norm(goals[k] - p_E[k])
-        add_transpose(qd, J_E[k, 3:], F_a[k], gain)
+        if not inside:
+            add_transpose(qd, J_E[k, 3:], F_a[k], gain)
     closest, d_min, n_kept = -1, math.inf, 0
     F_l, F_r = np.zeros(3), np.zeros(3)
     J_l, J_r = np.empty((3, J_E.shape[2])), np.empty((3, J_E.shape[2]))  # the witnesses' J_v

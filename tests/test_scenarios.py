@@ -81,16 +81,15 @@ class TestScenarios(unittest.TestCase):
 
 
 class TestStartInsideTheSafetyDistance(unittest.TestCase):
-    """From a start 1 cm inside d, the avoiding laws move the arms apart and never closer than they
-    started (1 mm tolerance). T-APF, the paper's classical baseline, is the exception it reports: its
-    attraction through Jᵀ is not bounded by the repulsion (README)."""
+    """From a start 1 cm inside d, every avoiding law moves the arms apart and never closer than they
+    started (1 mm tolerance)."""
 
     def test_avoiding_laws_never_come_closer(self):
         import logging
         logging.getLogger("drake").setLevel(logging.ERROR)  # the QP peer's per-step "QP failed" warnings
         for name in ("paper", "crossing"):
             start = build_simulation(load_scenario(name)).run(0.0)["start_distance_m"]
-            for method in ("vp_apf", "vp_apf_plus", "diffik_qp"):
+            for method in ("t_apf", "vp_apf", "vp_apf_plus", "diffik_qp"):
                 sc = load_scenario(name)
                 sc.method, sc.duration, sc.safety_distance = method, 4.0, start + 0.01
                 m = build_simulation(sc).run()
@@ -100,10 +99,10 @@ class TestStartInsideTheSafetyDistance(unittest.TestCase):
                     self.assertFalse(m["safety_violated"])
                     self.assertGreaterEqual(m["final_distance_m"], start - 1e-3)
 
-    def test_t_apf_from_inside_is_reported_as_violating(self):
+    def test_coming_closer_from_inside_is_a_violation(self):
         start = build_simulation(load_scenario("paper")).run(0.0)["start_distance_m"]
         sc = load_scenario("paper")
-        sc.method, sc.duration, sc.safety_distance = "t_apf", 4.0, start + 0.01
+        sc.method, sc.duration, sc.safety_distance = "quintic", 6.0, start + 0.01  # it does not avoid
         m = build_simulation(sc).run()
         self.assertLess(m["min_distance_m"], start - 1e-3)
         self.assertTrue(m["safety_violated"])
