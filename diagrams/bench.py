@@ -340,15 +340,16 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
     if tasks_file is not None and resume and os.path.exists(tasks_file):
         done = read_tasks_file(tasks_file, header)
     keys = [(FAMILIES.index(fam), i) for fam in FAMILIES for i in range(n)]
-    done = {k: v for k, v in done.items() if k in set(keys)}
+    kept = dict(done)  # the file keeps every task it had, also those beyond this n
+    done = {k: done[k] for k in keys if k in done}
     jobs = [(seed, FAMILIES[f], i, tuple(methods), duration, tuple(settings)) for f, i in keys if (f, i) not in done]
     sink = None
     if tasks_file is not None:
         os.makedirs(os.path.dirname(os.path.abspath(tasks_file)), exist_ok=True)
         sink = open(tasks_file, "w")
         sink.write(json.dumps(header) + "\n")
-        for k in sorted(done):  # rewritten whole: a line cut short by a kill is dropped
-            sink.write(json.dumps({"records": done[k]}) + "\n")
+        for k in sorted(kept):  # rewritten whole: a line cut short by a kill is dropped
+            sink.write(json.dumps({"records": kept[k]}) + "\n")
         sink.flush()
     results = dict(done)
     pool = None
