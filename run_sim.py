@@ -29,7 +29,7 @@ import os
 import sys
 from pathlib import Path
 
-from diagrams.scenario import METHODS, ScenarioError, builtin_scenarios, load_scenario, validate
+from diagrams.scenario import METHODS, ScenarioError, SimulationError, builtin_scenarios, load_scenario, validate
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -311,8 +311,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except RuntimeError as e:  # diagrams.simulation.SimulationError: Drake stopped the run
-        print(f"error: {str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__}", file=sys.stderr)
+    except SimulationError as e:  # Drake stopped the run (diagrams.simulation.Simulation.run)
+        print(f"error: {e}", file=sys.stderr)
         return 1
 
 

@@ -23,6 +23,10 @@ class ScenarioError(ValueError):
     """A scenario that cannot run: the message names the problem in one line."""
 
 
+class SimulationError(RuntimeError):
+    """A run that Drake could not finish: the message says when and why, in one line."""
+
+
 @dataclass
 class PidParams:
     """Joint PID gains from the mass matrix M at the start pose: k_p = m_i ω², k_d = 2 ζ ω m_i, with

@@ -16,7 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.controllers import add_controller
 from diagrams.metrics import compute_metrics
-from diagrams.scenario import Scenario, ScenarioError
+from diagrams.scenario import Scenario, ScenarioError, SimulationError
 from diagrams.station import DualArmStation, add_dual_arm_station
 
 
@@ -86,10 +86,6 @@ def check_goals(station: DualArmStation, scenario: Scenario) -> dict:
         if solutions[arm.name] is None:
             raise ScenarioError(f"goal_{arm.name} {list(goal)} is out of reach of the {arm.name} arm")
     return solutions
-
-
-class SimulationError(RuntimeError):
-    """A run that Drake could not finish: the message says when and why, in one line."""
 
 
 @dataclass

@@ -190,12 +190,13 @@ class ApfLawBase(LeafSystem):
             self._chains, self._chain_arrays, self.backend = chains, chains.arrays, "compiled"
 
     def check_backend(self, diagram, scene_graph) -> None:
-        """On the built diagram: the compiled path's capsule distances against SceneGraph's (1e-3 m);
-        `auto` falls back to the SceneGraph path (and says why) where they disagree."""
-        if self.backend != "compiled":
+        """On the built diagram: the compiled chains' capsule distances against SceneGraph's (1e-3 m),
+        whether they drive the law or only stand in for a failed SceneGraph query; `auto` falls back
+        to the SceneGraph path (and says why) where they disagree, and the stand-in is dropped."""
+        if self._fallback_chains is None:
             return
         try:
-            check_against_scene_graph(self._chains, self._plant, scene_graph, diagram, self._arms, self._row)
+            check_against_scene_graph(self._fallback_chains, self._plant, scene_graph, diagram, self._arms, self._row)
         except NotRepresentable as e:
             if self._backend_wanted == "compiled":
                 raise ValueError(f"backend compiled cannot drive this robot: {e}") from None

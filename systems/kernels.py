@@ -423,8 +423,9 @@ def t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel
     for k in range(2):
         F_a[k] = zeta * (goals[k] - p_E[k])                              # Eq 10
         en[k] = _norm(goals[k] - p_E[k])
-        if not inside:
-            add_transpose(qd, J_E[k, 3:], F_a[k], gain)
+        if inside:
+            F_a[k] = 0.0  # withheld (and reported so in the telemetry)
+        add_transpose(qd, J_E[k, 3:], F_a[k], gain)
     closest, d_min, n_kept = -1, math.inf, 0
     F_l, F_r = np.zeros(3), np.zeros(3)
     J_l, J_r = np.empty((3, J_E.shape[2])), np.empty((3, J_E.shape[2]))  # the witnesses' J_v
