@@ -42,8 +42,9 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
 
 
 def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
-    """The LeafSystem of an avoiding or trajectory method, bound to the station's geometry."""
+    """The LeafSystem of an avoiding or trajectory method (the laws bind the station's geometry when built)."""
     goals = np.array([scenario.goal_left, scenario.goal_right])
+    inspector = station.scene_graph.model_inspector()
     if scenario.method == "quintic":
         qf = station.q0.copy()
         for arm in station.arms:
@@ -52,7 +53,7 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
     elif scenario.method == "vp_apf":
         law = VpApfController(station.plant, station.arms, goals, scenario.safety_distance,
                               scenario.control_period, scenario.goal_tolerance, station.q0,
-                              scenario.vp_apf, seed=scenario.seed)
+                              scenario.vp_apf, seed=scenario.seed, inspector=inspector)
     elif scenario.method == "vp_apf_plus":
         from diagrams.diffik_qp import make_collision_checker
         from systems.dual_arm_planner import DualArmPlanner
@@ -64,12 +65,10 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
                                  joint_margin=P.limit_band)
         law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,
                                   scenario.control_period, scenario.goal_tolerance, station.q0, P,
-                                  seed=scenario.seed, planner=planner)
+                                  seed=scenario.seed, planner=planner, inspector=inspector)
     elif scenario.method == "t_apf":
         law = TApfController(station.plant, station.arms, goals, scenario.safety_distance,
-                             scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf)
+                             scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf, inspector=inspector)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
-    if hasattr(law, "bind_geometry"):
-        law.bind_geometry(station.scene_graph.model_inspector())
     return law

@@ -64,8 +64,7 @@ def _build_floor(sc, times, desired):
     goals = np.array([sc.goal_left, sc.goal_right])
     law = builder.AddNamedSystem("floor", _PortsOnly(
         desired.T, station.plant, station.arms, goals, sc.safety_distance, sc.control_period,
-        sc.goal_tolerance, station.q0, sc.vp_apf))
-    law.bind_geometry(station.scene_graph.model_inspector())
+        sc.goal_tolerance, station.q0, sc.vp_apf, inspector=station.scene_graph.model_inspector()))
     builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
     builder.Connect(station.query_output, law.GetInputPort("query_object"))
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
@@ -77,8 +76,8 @@ class _PortsOnly(VpApfController):
     update, none of its geometry or arithmetic; the desired state is replayed from `recorded`
     (rows per control period)."""
 
-    def __init__(self, recorded, *args):
-        super().__init__(*args)
+    def __init__(self, recorded, *args, **kwargs):
+        super().__init__(*args, **kwargs)
         self._recorded = recorded
 
     def _update(self, context, discrete_state):

@@ -14,7 +14,7 @@ every left-right pair within d + p1 with its witnesses and normal) comes from on
                compiled code: Section 3.1's segment distance over every capsule pair;
   scene_graph  SceneGraph's signed-distance query and the plant's Jacobians, for any robot (the
                witnesses' Jacobians by the rigid-body shift of the end-effector's, checked against
-               Drake's own in `bind_geometry`).
+               Drake's own when the law is built).
 `backend: auto` (the default) takes the compiled one where the robot allows it; `backend` says which
 ran. Either way the run's reported distances are SceneGraph's (the station's clearance monitor).
 Subclasses give the law: `_law` (a kernel) and its `_params`, and `_finish` (Algorithm 1).
@@ -80,10 +80,12 @@ class ApfLawBase(LeafSystem):
         goal_tolerance: [m].
         q0: the plant's initial positions (the initial desired state).
         backend: auto, compiled or scene_graph (module docstring).
+        inspector: the SceneGraph's model inspector (`scene_graph.model_inspector()`), from which the
+            geometry tables and the backend are built here, once (`_bind_geometry`).
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, backend: str = "auto"):
+                 goal_tolerance, q0, backend: str = "auto", *, inspector):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -114,17 +116,12 @@ class ApfLawBase(LeafSystem):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self._backend_wanted = backend
-        # Geometry tables (bind_geometry, once): geometry id -> row, per row the joints that move its
-        # body; rows 0 and 1 are the two end-effectors. `backend` is the path bind_geometry chose.
-        self._row = None
-        self._mask = None
-        self._is_left = None
-        self._foreign = False
+        # Geometry tables (built once, below): geometry id -> row, per row the joints that move its
+        # body; rows 0 and 1 are the two end-effectors. `backend` is the path the binding chose.
         self._chains = None
         self._fallback_chains = None  # the SceneGraph path's stand-in where SceneGraph's query throws
-        self.backend = None
-        self.backend_reason = None
-        self.step_times_us: list[float] = []
+        self._bind_geometry(inspector)
+        self.step_times_us: list[float] = []  # a side channel for `perf`: nothing reads it during a run
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
@@ -137,7 +134,7 @@ class ApfLawBase(LeafSystem):
         self.DeclareStateOutputPort("telemetry", self._telemetry_index)
 
     # -- geometry tables and backend, built once ---------------------------------------------------
-    def bind_geometry(self, inspector) -> None:
+    def _bind_geometry(self, inspector) -> None:
         """Map every proximity geometry of the arms to its arm and joint mask, and choose the backend.
 
         Raises ValueError if a collision body is not on its arm's chain to the end-effector (the

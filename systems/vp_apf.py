@@ -38,10 +38,10 @@ class VpApfController(ApfLawBase):
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: VpApfParams, seed: int = 0):
+                 params: VpApfParams, seed: int = 0, *, inspector):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         backend=params.backend)
+                         backend=params.backend, inspector=inspector)
         self._P = params
         self._seed = int(seed)
         self._law, self._compiled_law = kernels.vp_apf_law, kernels.vp_apf_compiled  # Eq 18–23, systems/kernels.py

@@ -91,9 +91,15 @@ class VpApfPlusController(VpApfController):
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: VpApfPlusParams, seed: int = 0, planner=None):
+                 params: VpApfPlusParams, seed: int = 0, planner=None, *, inspector):
         params.validate()
-        super().__init__(plant, arms, goals, safety_distance, control_period, goal_tolerance, q0, params, seed=seed)
+        super().__init__(plant, arms, goals, safety_distance, control_period, goal_tolerance, q0, params, seed=seed,
+                         inspector=inspector)
+        # A witness is on the end-effector's link when every joint of its arm moves it (the link
+        # the end-effector frame is welded to).
+        mask = self._mask
+        self._on_ee = np.array([True, True] + [mask[r].sum() >= len(self._arms[0].v_indices)
+                                                for r in range(2, len(mask))], dtype=bool)
         self._P = params
         self._planner = planner
         self._q0 = np.asarray(q0, dtype=float)
@@ -114,14 +120,6 @@ class VpApfPlusController(VpApfController):
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
                                                     update=self._supervise)
         self.DeclareStateOutputPort("plan_status", self._mem_index)
-
-    def bind_geometry(self, inspector) -> None:
-        super().bind_geometry(inspector)
-        # A witness is on the end-effector's link when every joint of its arm moves it (the link
-        # the end-effector frame is welded to).
-        mask = self._mask
-        self._on_ee = np.array([True, True] + [mask[r].sum() >= len(self._arms[0].v_indices)
-                                                for r in range(2, len(mask))], dtype=bool)
 
     # -- plans (in events, never per step) --------------------------------------------------------
     def _ee_positions(self, q) -> np.ndarray:
