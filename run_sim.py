@@ -1,21 +1,25 @@
 """Reactive dual-arm self-collision avoidance (VP-APF, Zhang et al. 2021) in one Drake simulation.
 
 Usage:
-  python run_sim.py [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
+  python run_sim.py [run] [SCENARIO] [--scenario-file PATH] [--method M] [--duration S] [--seed N]
                     [--json PATH] [--format text|json] [--plots DIR] [--meshcat] [--record PATH.html]
-  python run_sim.py [SCENARIO] --compare [--plots DIR] [--json PATH]
+  python run_sim.py compare [SCENARIO] [--scenario-file PATH] [--duration S] [--seed N] [--json PATH]
+                    [--plots DIR] [--record DIR]
   python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--set BLOCK.FIELD=VALUE]
-                          [--json PATH] [--plots DIR]
+                          [--duration S] [--json PATH] [--plots DIR] [--resume]
   python run_sim.py perf [--repeat R] [--json PATH]
-  python run_sim.py --list
+  python run_sim.py list
 
-SCENARIO is a built-in scenario (default: paper); --scenario-file loads a YAML file of your own with
-the same keys (see README). The run is headless unless --meshcat (serve on localhost, replay in the
-browser, wait for Ctrl-C) or --record (write a self-contained HTML replay) is given. A run prints a
-short summary (--format json: its metrics as JSON, for scripts) and, with --json, writes the metrics
-to a file. --compare runs hold, quintic, t_apf, vp_apf,
-vp_apf_plus and diffik_qp on the scenario, prints the paper's Table 2 in our terms and writes Figures 7, 9, 10, 11 and
-14 into --plots (default out/). `bench` is the randomized safety benchmark, `perf` the speed one.
+`run` (also what `python run_sim.py` alone does) simulates one built-in SCENARIO (default: paper) or,
+with --scenario-file, a YAML file of your own with the same keys (see README), and prints a short
+summary (--format json: its metrics as JSON, for scripts); --json writes the metrics to a file. The
+run is headless unless --meshcat (serve on localhost, replay in the browser, wait for Ctrl-C) or
+--record (write a self-contained HTML replay: the arms in two colours, the goals, the closest pair
+coloured by clearance) is given. `compare` runs hold, quintic, t_apf, vp_apf, vp_apf_plus and
+diffik_qp on the scenario, prints the paper's Table 2 in our terms, writes Figures 7, 9, 10, 11 and
+14 into --plots (default out/) and, with --record DIR, one replay per method. `bench` is the
+randomized safety benchmark, `perf` the speed one, `list` names the scenarios and methods. The old
+spellings `python run_sim.py SCENARIO --compare` and `--list` still work.
 
 Exit codes: 0 success, 2 bad input, 1 a run that Drake could not finish, 130 interrupted (each error
 one line on stderr naming the problem).
@@ -32,23 +36,69 @@ from pathlib import Path
 from diagrams.scenario import METHODS, ScenarioError, SimulationError, builtin_scenarios, load_scenario, validate
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+COMMANDS = ("run", "compare", "bench", "perf", "list")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line (a ScenarioError: exit 2), never usage and a SystemExit."""
+
+    def error(self, message):
+        raise ScenarioError(f"{message} (see {self.prog} --help)")
+
+
+def _scenario_options(p, method: bool = True) -> None:
     p.add_argument("scenario", nargs="?", default="paper", help="built-in scenario name (default: paper)")
     p.add_argument("--scenario-file", type=Path, help="load a scenario YAML file instead")
-    p.add_argument("--method", help=f"one of {', '.join(METHODS)} (default: the scenario's)")
+    if method:
+        p.add_argument("--method", help=f"one of {', '.join(METHODS)} (default: the scenario's)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
-    p.add_argument("--json", type=Path, help="write the metrics to this file")
-    p.add_argument("--format", choices=("text", "json"), default="text",
-                   help="what a run prints: a summary for people (default) or its metrics as JSON")
-    p.add_argument("--plots", type=Path, help="write plots into this folder")
-    p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat on localhost, wait for Ctrl-C")
-    p.add_argument("--record", type=Path, help="save a self-contained HTML replay of the run")
-    p.add_argument("--compare", action="store_true",
-                   help="run every method on the scenario, print the Table 2 comparison, write the figures")
-    p.add_argument("--list", action="store_true", help="list the built-in scenarios and methods")
+
+
+def _parser() -> argparse.ArgumentParser:
+    from diagrams.bench import BENCH_METHODS
+    head, rest = __doc__.split("\n\n", 1)
+    p = _Parser(prog="run_sim.py", description=head, epilog=rest, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    run = sub.add_parser("run", help="one scenario with one method, a summary (the default command)",
+                         description="Simulate one scenario with one method and print a summary.")
+    _scenario_options(run)
+    run.add_argument("--json", type=Path, help="write the metrics to this file")
+    run.add_argument("--format", choices=("text", "json"), default="text",
+                     help="what a run prints: a summary for people (default) or its metrics as JSON")
+    run.add_argument("--plots", type=Path, help="write plots into this folder")
+    run.add_argument("--meshcat", action="store_true", help="visualise in Meshcat on localhost, wait for Ctrl-C")
+    run.add_argument("--record", type=Path, help="save a self-contained HTML replay of the run")
+    run.add_argument("--compare", action="store_true", help=argparse.SUPPRESS)  # the old spelling of `compare`
+    run.add_argument("--list", action="store_true", help=argparse.SUPPRESS)  # the old spelling of `list`
+
+    compare = sub.add_parser("compare", help="every method on one scenario: Table 2 and the figures",
+                             description="Run every method on one scenario: Table 2 and Figures 7, 9, 10, 11, 14.")
+    _scenario_options(compare, method=False)
+    compare.add_argument("--json", type=Path, help="write every method's metrics to this file")
+    compare.add_argument("--plots", type=Path, help="write the figures into this folder (default out/)")
+    compare.add_argument("--record", type=Path, metavar="DIR", help="save one HTML replay per method into DIR")
+
+    bench = sub.add_parser("bench", help="the randomized dual-arm safety benchmark",
+                           description="The randomized dual-arm safety benchmark (README: Benchmark).")
+    bench.add_argument("--n", type=int, default=20, help="tasks per family (default 20)")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
+    bench.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS))
+    bench.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    bench.add_argument("--set", action="append", metavar="BLOCK.FIELD=VALUE", default=[],
+                       help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
+    bench.add_argument("--json", type=Path, help="write the summary and every run's record here")
+    bench.add_argument("--plots", type=Path)
+    bench.add_argument("--resume", action="store_true",
+                       help="skip the tasks already in the tasks file (next to --json, or out/bench.tasks.jsonl)")
+
+    perf = sub.add_parser("perf", help="the speed benchmark", description="The per-step speed benchmark.")
+    perf.add_argument("--repeat", type=int, default=5, help="timed runs of each method (default 5)")
+    perf.add_argument("--json", type=Path)
+
+    sub.add_parser("list", help="list the built-in scenarios and methods", description="List the scenarios and methods.")
     return p
 
 
@@ -59,7 +109,7 @@ def _fail(message: str) -> int:
 
 def _scenario(args):
     sc = load_scenario(path=args.scenario_file) if args.scenario_file else load_scenario(args.scenario)
-    if args.method is not None:
+    if getattr(args, "method", None) is not None:  # `compare` has none
         sc.method = args.method
     if args.duration is not None:
         sc.duration = args.duration
@@ -122,6 +172,12 @@ def _write_json(path: Path, data) -> None:
     tmp.replace(path)  # an earlier file survives a failed write
 
 
+def _replay_meshcat(live: bool = False):
+    """A Meshcat on localhost only: --meshcat takes the first free port of 7000–7099, a recording any free port."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+    return Meshcat(MeshcatParams(host="localhost", port=None if live else 0))
+
+
 def run_single(args) -> int:
     sc = _scenario(args)
     _writable(args.json, "--json")
@@ -130,9 +186,7 @@ def run_single(args) -> int:
     from diagrams.simulation import build_simulation
     meshcat = None
     if args.meshcat or args.record:
-        from pydrake.geometry import Meshcat, MeshcatParams
-        # localhost only; --meshcat takes the first free port of 7000–7099, --record any free port.
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=None if args.meshcat else 0))
+        meshcat = _replay_meshcat(live=args.meshcat)
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
     sim = build_simulation(sc, meshcat=meshcat)
@@ -190,6 +244,8 @@ def run_compare(args) -> int:
     base = _scenario(args)
     _writable(args.json, "--json")
     _writable(args.plots or Path("out"), "--plots", folder=True)
+    _writable(args.record, "--record", folder=True)
+    replays = []
     name = base.description or "custom"
     from diagrams.progress import progress
     rows, traces = [], {}
@@ -198,39 +254,26 @@ def run_compare(args) -> int:
             shown.set_postfix_str(method)
             sc = _scenario(args)
             sc.method = method
-            sim = build_simulation(sc)
+            meshcat = _replay_meshcat() if args.record else None
+            sim = build_simulation(sc, meshcat=meshcat)
             rows.append(sim.run())
             traces[method] = trace(sim)
+            if meshcat is not None:
+                replays.append(args.record / f"{method}.html")
+                replays[-1].write_text(meshcat.StaticHtml())
+                del meshcat  # its server thread ends with it
             shown.update(1)
     print(f"scenario {name}: goal error and reached are left/right; distances in m, wall time in s")
     print(markdown_table(rows))
     if args.json:
         _write_json(args.json, {"scenario": name, "runs": rows})
-    for f in plot_compare(traces, args.plots or Path("out"), name):
+    for f in [*plot_compare(traces, args.plots or Path("out"), name), *replays]:
         print(f"wrote {f}")
     return 0
 
 
-def _bench_parser() -> argparse.ArgumentParser:
-    from diagrams.bench import BENCH_METHODS
-    p = argparse.ArgumentParser(prog="run_sim.py bench", description="randomized dual-arm safety benchmark")
-    p.add_argument("--n", type=int, default=20, help="tasks per family (default 20)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
-    p.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS))
-    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
-    p.add_argument("--set", action="append", metavar="BLOCK.FIELD=VALUE", default=[],
-                   help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
-    p.add_argument("--json", type=Path, help="write the summary and every run's record here")
-    p.add_argument("--plots", type=Path)
-    p.add_argument("--resume", action="store_true",
-                   help="skip the tasks already in the tasks file (next to --json, or out/bench.tasks.jsonl)")
-    return p
-
-
-def run_bench_cli(argv) -> int:
+def run_bench_cli(args) -> int:
     from diagrams import bench
-    args = _bench_parser().parse_args(argv)
     if args.n < 1 or args.workers < 1:
         raise ScenarioError("--n and --workers must be at least 1")
     if args.seed < 0:
@@ -273,12 +316,8 @@ def run_bench_cli(argv) -> int:
     return 0
 
 
-def run_perf_cli(argv) -> int:
+def run_perf_cli(args) -> int:
     from diagrams import perf
-    p = argparse.ArgumentParser(prog="run_sim.py perf", description=perf.__doc__.split("\n\n")[0])
-    p.add_argument("--repeat", type=int, default=5, help="timed runs of each method (default 5)")
-    p.add_argument("--json", type=Path)
-    args = p.parse_args(argv)
     if args.repeat < 1:
         raise ScenarioError("--repeat must be at least 1")
     _writable(args.json, "--json")
@@ -293,21 +332,30 @@ def run_perf_cli(argv) -> int:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
+        argv = ["run", *argv]  # `python run_sim.py [SCENARIO] ...` is `run`
     try:
-        if argv[:1] == ["bench"]:
-            return run_bench_cli(argv[1:])
-        if argv[:1] == ["perf"]:
-            return run_perf_cli(argv[1:])
         args = _parser().parse_args(argv)
-        if args.list:
+        command = args.command
+        if command == "run" and args.list:
+            command = "list"
+        elif command == "run" and args.compare:
+            command = "compare"
+        if command == "list":
             print("scenarios: " + " ".join(builtin_scenarios()))
             print("methods:   " + " ".join(METHODS))
             return 0
+        if command == "bench":
+            return run_bench_cli(args)
+        if command == "perf":
+            return run_perf_cli(args)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration must be positive, got {args.duration}")
-        return run_compare(args) if args.compare else run_single(args)
+        return run_compare(args) if command == "compare" else run_single(args)
     except ScenarioError as e:
         return _fail(str(e))
+    except SystemExit as e:  # --help
+        return e.code if isinstance(e.code, int) else 0
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -146,9 +146,8 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True)
     controller = add_controller(builder, station, scenario, goal_q)
     visualizer = None
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, station.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 32))
+        from diagrams.replay import add_replay
+        visualizer = add_replay(builder, station, scenario, meshcat)
     sim = assemble(builder, station, scenario, controller, visualizer)
     if hasattr(controller, "check_backend"):
         try:
