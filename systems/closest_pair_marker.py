@@ -71,19 +71,27 @@ class ClosestPairMarker(LeafSystem):
         self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=0.0, publish=self._publish)
         self.DeclareForcedPublishEvent(self._publish)
 
-    def _publish(self, context):
-        found = closest_pair(self._query_port.Eval(context), self._arm_geometry)
+    def segment(self, query):
+        """(X_WS, length, band) of the segment to draw for `query`: S at the witness point on A with
+        +z towards the one on B, or None where there is no pair (see `closest_pair`)."""
+        found = closest_pair(query, self._arm_geometry)
         if found is None:
-            return
+            return None
         distance, p_A, p_B, n = found
-        t, mc = context.get_time(), self._meshcat
         u = p_B - p_A
         length = float(np.linalg.norm(u))
         if length < 1e-9:  # touching: any direction, zero length
             u = -n if np.all(np.isfinite(n)) else np.array([0.0, 0.0, 1.0])
         R = RotationMatrix.MakeFromOneVector(u / np.linalg.norm(u), 2)
-        mc.SetTransform(PATH, RigidTransform(R, p_A), t)
-        shown = band(distance, self._d, self._p1)
+        return RigidTransform(R, p_A), length, band(distance, self._d, self._p1)
+
+    def _publish(self, context):
+        drawn = self.segment(self._query_port.Eval(context))
+        if drawn is None:
+            return
+        X, length, shown = drawn
+        t, mc = context.get_time(), self._meshcat
+        mc.SetTransform(PATH, X, t)
         for name in BANDS:
             mc.SetProperty(f"{PATH}/{name}", "visible", name == shown, t)
             mc.SetProperty(f"{PATH}/{name}/bar", "scale", [1.0, 1.0, max(length, 1e-6)], t)

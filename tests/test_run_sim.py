@@ -114,6 +114,62 @@ class TestCli(unittest.TestCase):
                     self.assertNotIn("Traceback", r.stderr)
 
 
+def _main(*args):
+    import contextlib
+    import io
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = run_sim.main(list(args))
+    return rc, out.getvalue(), err.getvalue()
+
+
+class TestSubcommands(unittest.TestCase):
+    def test_run_is_the_default_command(self):
+        """`run SCENARIO ...` and the old `SCENARIO ...` give the same metrics (timings aside)."""
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            runs = []
+            for head in (["run", "crossing"], ["crossing"]):
+                path = Path(d) / f"{len(runs)}.json"
+                rc, out, err = _main(*head, "--method", "hold", "--duration", "0.2", "--json", str(path))
+                self.assertEqual(rc, 0, err)
+                self.assertIn("crossing, method hold", out)
+                m = json.loads(path.read_text())
+                runs.append({k: v for k, v in m.items() if k not in ("wall_time_s", "controller_step_us")})
+            self.assertEqual(runs[0], runs[1])
+
+    def test_list_and_its_old_spelling(self):
+        new, old = _main("list"), _main("--list")
+        self.assertEqual(new[0], 0)
+        self.assertEqual(new, old)
+        self.assertIn("vp_apf_plus", new[1])
+
+    def test_a_scenario_may_be_named_like_a_command(self):
+        rc, _, err = _main("run", "bench")  # looked up as a scenario, not run as the benchmark
+        self.assertEqual((rc, err.strip()), (2, "error: unknown scenario 'bench' (built-in: crossing, paper)"))
+
+    def test_help_is_the_module_docstring(self):
+        rc, out, _ = _main("--help")
+        self.assertEqual(rc, 0)
+        self.assertIn("python run_sim.py compare [SCENARIO]", out)
+        for command in run_sim.COMMANDS:
+            rc, out, _ = _main(command, "--help")
+            self.assertEqual(rc, 0, command)
+            self.assertIn(f"usage: run_sim.py {command}", out)
+
+    def test_argument_errors_are_one_line_with_exit_2(self):
+        for args, needle in ((["run", "--duration", "abc"], "--duration: invalid float value"),
+                             (["bench", "--n", "x"], "--n: invalid int value"),
+                             (["compare", "--method", "vp_apf"], "unrecognized arguments: --method"),
+                             (["perf", "--repeat"], "--repeat: expected one argument"),
+                             (["run", "--format", "xml"], "--format: invalid choice")):
+            with self.subTest(args):
+                rc, _, err = _main(*args)
+                self.assertEqual(rc, 2, err)
+                self.assertEqual(len(err.strip().splitlines()), 1, err)
+                self.assertTrue(err.startswith("error: ") and needle in err, err)
+
+
 class TestMeshcat(unittest.TestCase):
     def test_record_writes_a_self_contained_replay_from_localhost(self):
         import tempfile

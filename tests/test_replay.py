@@ -1,0 +1,140 @@
+"""The replay: arm colours, goal markers, the closest pair coloured by clearance (against SceneGraph),
+one replay per method from `compare --record`, and the recorded HTML in headless Chromium."""
+
+import contextlib
+import io
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams, Role
+
+import run_sim
+from diagrams.browser import inspect_replay, unavailable
+from diagrams.replay import ARM_COLOURS, FPS
+from diagrams.scenario import load_scenario
+from diagrams.simulation import build_simulation
+from systems.closest_pair_marker import BANDS, PATH, band, closest_pair
+
+ROOT = Path(__file__).resolve().parent.parent
+ARTEFACTS = ROOT / "out" / "test-artifacts"  # ignored by git (out/)
+
+
+def _main(*args):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = run_sim.main(list(args))
+    return rc, out.getvalue(), err.getvalue()
+
+
+class TestBand(unittest.TestCase):
+    def test_bands_split_at_d_and_d_plus_p1(self):
+        d, p1 = 0.1, 0.05
+        for s, want in ((0.0, "inside_d"), (0.0999, "inside_d"), (0.1, "inside_p1"), (0.15, "inside_p1"),
+                        (0.1501, "outside_p1"), (1.0, "outside_p1")):
+            self.assertEqual(band(s, d, p1), want, s)
+
+
+class TestReplayScene(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        sc = load_scenario("crossing")
+        sc.method = "vp_apf"
+        cls.sc = sc
+        cls.meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
+        cls.sim = build_simulation(sc, meshcat=cls.meshcat)
+        cls.sim.run(0.6)
+
+    def test_arms_have_their_colours(self):
+        plant, inspector = self.sim.station.plant, self.sim.station.scene_graph.model_inspector()
+        for arm in self.sim.station.arms:
+            want = ARM_COLOURS[arm.name]
+            seen = 0
+            for b in arm.body_indices:
+                frame = plant.GetBodyFrameIdIfExists(b)
+                for g in inspector.GetGeometries(frame, Role.kIllustration) if frame else []:
+                    rgba = inspector.GetIllustrationProperties(g).GetProperty("phong", "diffuse")
+                    np.testing.assert_allclose(rgba.rgba, want.rgba)
+                    seen += 1
+            self.assertGreater(seen, 0, arm.name)
+        self.assertFalse(np.allclose(ARM_COLOURS["left"].rgba, ARM_COLOURS["right"].rgba))
+
+    def test_scene_has_goals_and_marker(self):
+        for path in ("/goals/left", "/goals/right", PATH, *(f"{PATH}/{b}/bar/segment" for b in BANDS)):
+            self.assertTrue(self.meshcat.HasPath(path), path)
+
+    def test_segment_joins_scene_graphs_witness_points_in_its_band(self):
+        """The segment starts at SceneGraph's witness point on A and reaches the one on B (1e-9 m), in
+        its distance's band; the distance is the clearance monitor's (what the metrics report)."""
+        sim = self.sim
+        root = sim.simulator.get_context()
+        marker = sim.diagram.GetSubsystemByName("closest_pair_marker")
+        sg = sim.station.scene_graph
+        query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(root))
+        distance, p_A, p_B, _ = closest_pair(query)
+        X, length, shown = marker.segment(query)
+        np.testing.assert_allclose(X.translation(), p_A, atol=1e-9)
+        np.testing.assert_allclose(X.rotation().col(2) * length, p_B - p_A, atol=1e-9)
+        self.assertEqual(shown, band(distance, self.sc.safety_distance, self.sc.vp_apf.p1))
+        monitor = sim.diagram.GetSubsystemByName("clearance_monitor")
+        self.assertAlmostEqual(distance, monitor.get_output_port().Eval(monitor.GetMyContextFromRoot(root))[0],
+                               delta=1e-12)
+        marker.ForcedPublish(marker.GetMyContextFromRoot(root))  # publishes without error
+
+
+class TestCompareRecord(unittest.TestCase):
+    def test_one_replay_per_method(self):
+        with tempfile.TemporaryDirectory() as d:
+            rc, out, err = _main("compare", "paper", "--duration", "0.1", "--plots", str(Path(d) / "plots"),
+                                 "--record", str(Path(d) / "replays"))
+            self.assertEqual(rc, 0, err)
+            files = sorted(p.name for p in (Path(d) / "replays").iterdir())
+            self.assertEqual(files, sorted(f"{m}.html" for m in run_sim.COMPARE_METHODS))
+            for f in files:
+                self.assertIn(f"wrote {Path(d) / 'replays' / f}", out)
+                self.assertGreater((Path(d) / "replays" / f).stat().st_size, 100_000)
+
+
+@unittest.skipIf(unavailable(), f"no headless browser: {unavailable()}")
+class TestReplayInChromium(unittest.TestCase):
+    """The recorded HTML in headless Chromium: no JavaScript errors, every animated track has the
+    recording's frames, and the screenshot is not blank and shows both arms' colours."""
+
+    DURATION = 2.0
+
+    def test_recorded_replay_loads_animates_and_shows_both_arms(self):
+        ARTEFACTS.mkdir(parents=True, exist_ok=True)
+        html, png = ARTEFACTS / "replay.html", ARTEFACTS / "replay.png"
+        rc, _, err = _main("run", "crossing", "--duration", str(self.DURATION), "--record", str(html))
+        self.assertEqual(rc, 0, err)
+        r = inspect_replay(html, png, at=1.0)
+        self.assertEqual(r["errors"], [])
+        frames = round(self.DURATION * FPS) + 1  # one frame per publish, t = 0 included
+        names = {name for name, _ in r["tracks"]}
+        self.assertIn("closest_pair.position", names)  # the marker is animated, not only the arms
+        self.assertTrue(any(n.endswith(".visible") for n in names))
+        self.assertEqual({n for _, n in r["tracks"]}, {frames}, r["tracks"][:4])
+        import matplotlib.image
+        img = matplotlib.image.imread(str(png))[:, :, :3]
+        self.assertGreater(img.std(), 0.05, "the screenshot is blank")
+        r_, g_, b_ = img[..., 0], img[..., 1], img[..., 2]
+        blue = (b_ > r_ + 0.25) & (b_ > g_ + 0.1)   # the left arm (and its goal)
+        orange = (r_ > b_ + 0.25) & (r_ > g_ + 0.1)  # the right arm (and its goal)
+        self.assertGreater(int(blue.sum()), 1000, "no left-arm colour in the screenshot")
+        self.assertGreater(int(orange.sum()), 1000, "no right-arm colour in the screenshot")
+
+
+class TestBrowserSkipReason(unittest.TestCase):
+    def test_reason_names_what_is_missing(self):
+        from unittest import mock
+
+        import diagrams.browser as browser
+        with mock.patch.object(browser.shutil, "which", lambda name: None):
+            reason = browser.unavailable()
+        self.assertIsNotNone(reason)
+        self.assertRegex(reason, "selenium|Chromium")
+
+
+if __name__ == "__main__":
+    unittest.main()
