@@ -258,6 +258,7 @@ def run_compare(args) -> int:
             sim = build_simulation(sc, meshcat=meshcat)
             rows.append(sim.run())
             traces[method] = trace(sim)
+            sim.close()
             if meshcat is not None:
                 replays.append(args.record / f"{method}.html")
                 replays[-1].write_text(meshcat.StaticHtml())

@@ -232,8 +232,8 @@ def run_task(job) -> list[dict]:
     out = []
     for method in methods:
         try:
-            sim = build_simulation(task_scenario(base, task, method), check_reach=method == "quintic")
-            out.append(_record(sim, sim.run(), task))
+            with build_simulation(task_scenario(base, task, method), check_reach=method == "quintic") as sim:
+                out.append(_record(sim, sim.run(), task))  # then the diagram is freed (Simulation.close)
         except Exception as e:
             out.append({"family": family, "index": index, "method": method, "error": _error_text(e)})
     return out

@@ -44,14 +44,17 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
     from diagrams.simulation import build_replay, build_simulation
     sc = load_scenario(name)
     if run == REPLAY:
-        return build_replay(sc, *recorded).run(duration)
+        with build_replay(sc, *recorded) as sim:
+            return sim.run(duration)
     if run == FLOOR:
-        return _build_floor(sc, *recorded).run(duration)
+        with _build_floor(sc, *recorded) as sim:
+            return sim.run(duration)
     method, field, value = VARIANTS.get(run, (run, None, None))
     sc.method = method
     if field is not None:
         setattr(sc.vp_apf, field, value)
-    return build_simulation(sc).run(duration)
+    with build_simulation(sc) as sim:
+        return sim.run(duration)
 
 
 def _build_floor(sc, times, desired):

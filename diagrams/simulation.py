@@ -133,6 +133,39 @@ class Simulation:
             where += f" (SceneGraph's signed distance fails for {', '.join(bad)})"
         return f"{where}: {lines[-1] if lines else type(e).__name__}"
 
+    def close(self) -> None:
+        """Free this run's diagram now; the Simulation cannot be used afterwards (its logs included).
+
+        pydrake 1.51 never frees a diagram that holds a Python LeafSystem (Drake issues 22515 and
+        23161): the C++ system holds its Python object, whose ref-cycle peers (pydrake's
+        `_pydrake_internal_ref_cycle_peers`) hold the builder and the diagram, a cycle through C++ that
+        Python's garbage collector cannot see; and the Python object of a system whose callbacks are
+        its own bound methods outlives the diagram. Each build would keep its plant, SceneGraph, laws,
+        planners and collision checkers: 2–3 MB (`tests/test_memory.py`). Once the run is over nothing
+        calls into those systems again, so here every system's peers are cleared (the collector then
+        frees the diagram) and our own systems' attributes are dropped (what an outliving Python
+        object still holds: the laws' scratch contexts and chains, the planner's collision checker).
+        Where pydrake changes this, the loop finds no peers and the bench's worker recycling still
+        bounds the memory."""
+        if self.diagram is None:
+            return
+        for system in self.diagram.GetSystems():
+            attributes = getattr(system, "__dict__", None)
+            if attributes is None:
+                continue
+            peers = attributes.get("_pydrake_internal_ref_cycle_peers")
+            if isinstance(peers, set):
+                peers.clear()
+            if not type(system).__module__.startswith("pydrake"):  # ours: a Python LeafSystem
+                attributes.clear()
+        self.simulator = self.diagram = self.controller = self.station = self.visualizer = None
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def logs(self) -> dict:
         ctx = self.simulator.get_context()
         return {k: lg.FindLog(ctx) for k, lg in self.station.loggers.items()}
