@@ -91,6 +91,12 @@ def _parser() -> argparse.ArgumentParser:
                        help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
     bench.add_argument("--json", type=Path, help="write the summary and every run's record here")
     bench.add_argument("--plots", type=Path)
+    bench.add_argument("--grid", action="append", metavar="BLOCK.FIELD=V1,V2,...", default=[],
+                       help="sweep a law parameter: every combination of the --grid values runs on the same tasks "
+                            "(repeatable, e.g. --grid vp_apf.zeta=3,6,12 --grid vp_apf.p1=0.05,0.1)")
+    bench.add_argument("--dask", metavar="ADDRESS",
+                       help="run the tasks on a Dask cluster: a scheduler address (tcp://HOST:8786) or `local` "
+                            "(a LocalCluster of --workers processes)")
     bench.add_argument("--resume", action="store_true",
                        help="skip the tasks already in the tasks file (next to --json, or out/bench.tasks.jsonl)")
 
@@ -283,16 +289,19 @@ def run_bench_cli(args) -> int:
     validate(Scenario(duration=args.duration))  # a finite, positive --duration within the update limit
     try:
         settings = bench.parse_settings(args.set)
+        grid = bench.parse_grid(args.grid, settings)
     except ValueError as e:
         raise ScenarioError(str(e)) from None
+    if args.dask is not None and not (args.dask == "local" or "://" in args.dask):
+        raise ScenarioError(f"--dask {args.dask!r}: expected `local` or a scheduler address like tcp://HOST:8786")
     tasks_file = bench.tasks_file_for(args.json)
     _writable(args.json, "--json")
     _writable(args.plots, "--plots", folder=True)
     _writable(tasks_file, "the tasks file")
     try:
         result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings,
-                                 tasks_file=tasks_file, resume=args.resume)
-    except bench.ResumeError as e:
+                                 tasks_file=tasks_file, resume=args.resume, grid=grid, dask=args.dask)
+    except (bench.ResumeError, bench.DaskUnavailable) as e:
         raise ScenarioError(str(e)) from None
     except KeyboardInterrupt:
         print(f"interrupted: the finished tasks are in {tasks_file}; go on with the same command and --resume",
@@ -302,6 +311,8 @@ def run_bench_cli(args) -> int:
         print(f"resumed: {result['resumed_tasks']} tasks read from {tasks_file}")
     if settings:
         print("settings: " + " ".join(result["settings"]))
+    if grid:
+        print(f"grid: {len(result['grid']['combinations'])} combinations of " + " ".join(result["grid"]["parameters"]))
     failed = [r for r in result["tasks"] if "error" in r]
     if failed:
         r = failed[0]

@@ -8,12 +8,17 @@ Families (each task is checked before it is used):
                 capsules (radius r, ending at the goal points) are less than d apart, so no safe goal
                 configuration exists (a proof, not a search); both goals are reachable (IK).
 
-Every task is a pure function of (seed, family, index), so results do not depend on the worker count
-(timings aside).
+Every task is a pure function of (seed, family, index, methods, parameters), so results do not depend
+on what runs it — the local process pool (the default), a Dask cluster (`dask`), the worker count or a
+resume (timings and memory aside). A grid (`grid`) runs every combination of parameter values on the
+same tasks. Workers are recycled (the pool's `maxtasksperchild`, a Dask worker's lifetime) so that a
+long benchmark's memory stays bounded; each record carries its worker's RSS after the task.
 """
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
 import math
 import os
@@ -29,6 +34,8 @@ SAFETY_DISTANCE = 0.05
 MARGIN = 0.02
 # End-effector workspace shared by both arms (robot frame): in front of the torso, around the midline.
 WORKSPACE = (np.array([0.25, -0.45, -0.5]), np.array([0.85, 0.45, 0.15]))
+TASKS_PER_WORKER = 100  # a pool worker is replaced after this many tasks (bounded memory)
+DASK_WORKER_LIFETIME = "20 minutes"  # a Dask worker of `--dask local` is restarted after this
 
 
 class _Sampler:
@@ -236,7 +243,19 @@ def run_task(job) -> list[dict]:
                 out.append(_record(sim, sim.run(), task))  # then the diagram is freed (Simulation.close)
         except Exception as e:
             out.append({"family": family, "index": index, "method": method, "error": _error_text(e)})
+    rss = worker_rss_mib()
+    for r in out:
+        r["worker_rss_mib"] = rss
     return out
+
+
+def worker_rss_mib() -> float | None:
+    """This process's resident memory now [MiB] (None where /proc is not there)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return round(int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20, 1)
+    except OSError:
+        return None
 
 
 def _dist(values) -> dict | None:
@@ -279,8 +298,38 @@ def summarize(records: list[dict], methods) -> dict:
     return out
 
 
-def task_key(record: dict) -> tuple:
-    return FAMILIES.index(record["family"]), record["index"]
+def parse_grid(items, settings=()) -> tuple:
+    """`BLOCK.FIELD=V1,V2,...` strings as ((block, field, (v1, v2, ...)), ...), each value parsed and
+    checked as `parse_settings` does; raises ValueError naming a parameter or value that does not exist,
+    or one that is also fixed by `settings` (--set)."""
+    out, seen = [], {f"{b}.{f}" for b, f, _ in settings}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        values = [v.strip() for v in text.split(",")]
+        if not sep or not all(values):
+            raise ValueError(f"--grid {item!r}: expected BLOCK.FIELD=V1,V2,...")
+        if key in seen:
+            raise ValueError(f"--grid {item!r}: {key} is already swept or set")
+        seen.add(key)
+        try:
+            parsed = [parse_settings([f"{key}={v}"])[0] for v in values]
+        except ValueError as e:
+            raise ValueError(str(e).replace("--set", "--grid", 1)) from None
+        out.append((parsed[0][0], parsed[0][1], tuple(p[2] for p in parsed)))
+    return tuple(out)
+
+
+def combinations(settings, grid) -> list[tuple]:
+    """The settings of every grid combination (the base `settings`, then one value per swept
+    parameter), in the grid's order; one combination, `settings`, without a grid."""
+    if not grid:
+        return [tuple(settings)]
+    return [tuple(settings) + tuple((b, f, v) for (b, f, _), v in zip(grid, values))
+            for values in itertools.product(*(vs for _, _, vs in grid))]
+
+
+def task_key(record: dict, combo: int = 0) -> tuple:
+    return combo, FAMILIES.index(record["family"]), record["index"]
 
 
 def tasks_file_for(json_path) -> "Path":
@@ -296,14 +345,21 @@ class ResumeError(ValueError):
     """A tasks file that --resume cannot continue (written by another benchmark)."""
 
 
-def _header(seed, methods, duration, settings) -> dict:
-    return {"bench": {"seed": seed, "methods": list(methods), "duration_s": duration,
-                      "settings": [f"{b}.{k}={v}" for b, k, v in settings]}}
+class DaskUnavailable(ValueError):
+    """--dask without Dask's distributed package, or with a scheduler that cannot be reached."""
+
+
+def _header(seed, methods, duration, settings, grid=()) -> dict:
+    h = {"seed": seed, "methods": list(methods), "duration_s": duration,
+         "settings": [f"{b}.{k}={v}" for b, k, v in settings]}
+    if grid:
+        h["grid"] = [f"{b}.{k}=" + ",".join(str(v) for v in vs) for b, k, vs in grid]
+    return {"bench": h}
 
 
 def read_tasks_file(path, header: dict) -> dict:
-    """The finished tasks of an earlier run of the same benchmark: {(family, index): records}. A line
-    cut short by a kill is ignored (that task runs again)."""
+    """The finished tasks of an earlier run of the same benchmark: {(combination, family, index):
+    records}. A line cut short by a kill is ignored (that task runs again)."""
     done = {}
     with open(path) as f:
         lines = f.read().splitlines()
@@ -317,12 +373,18 @@ def read_tasks_file(path, header: dict) -> dict:
         raise ResumeError(f"--resume: {path} holds another benchmark ({lines[0][:120]}), not {json.dumps(header)}")
     for line in lines[1:]:
         try:
-            records = json.loads(line)["records"]
-        except (json.JSONDecodeError, KeyError, TypeError):
+            entry = json.loads(line)
+            records, combo = entry["records"], int(entry.get("combo", 0))
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             continue
         if records:
-            done[task_key(records[0])] = records
+            done[task_key(records[0], combo)] = records
     return done
+
+
+def _line(key, records) -> str:
+    entry = {"records": records} if key[0] == 0 else {"combo": key[0], "records": records}
+    return json.dumps(entry) + "\n"
 
 
 def _ignore_sigint():
@@ -330,67 +392,127 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
 
 
+def run_job(item) -> tuple:
+    """(combination, job) -> (combination, records): `run_task` for one grid combination."""
+    combo, job = item
+    return combo, run_task(job)
+
+
+def dask_client(address: str, workers: int):
+    """A Dask client: `local` starts a LocalCluster of `workers` single-threaded processes on localhost
+    (restarted every DASK_WORKER_LIFETIME, bounded memory), any other address is a running scheduler
+    (e.g. tcp://HOST:8786, whose workers have this project installed). Returns (client, cluster)."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise DaskUnavailable("--dask needs Dask's distributed package: pip install -e '.[dask]'") from None
+    if address == "local":
+        import logging
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=logging.ERROR,
+                               lifetime=DASK_WORKER_LIFETIME, lifetime_stagger="2 minutes", lifetime_restart=True)
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout="5s"), None
+    except (OSError, TimeoutError, ValueError) as e:
+        raise DaskUnavailable(f"--dask {address!r}: cannot reach the scheduler ({type(e).__name__}: {e})") from None
+
+
+@contextlib.contextmanager
+def _results(items, workers: int, dask: str | None):
+    """An iterator of `run_job`'s results as they finish: in this process, on a local process pool
+    (spawned, recycled every TASKS_PER_WORKER tasks), or on a Dask cluster (`dask_client`)."""
+    if dask is not None:
+        from distributed import as_completed
+        client, cluster = dask_client(dask, workers)
+        try:
+            futures = client.map(run_job, items, key=[f"bench-{c}-{j[1]}-{j[2]}" for c, j in items])
+            yield (f.result() for f in as_completed(futures))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        return
+    if workers <= 1 or len(items) <= 1:
+        yield map(run_job, items)
+        return
+    import multiprocessing as mp
+    pool = mp.get_context("spawn").Pool(min(workers, len(items)), initializer=_ignore_sigint,
+                                        maxtasksperchild=TASKS_PER_WORKER)
+    try:
+        yield pool.imap_unordered(run_job, items)
+    except BaseException:
+        pool.terminate()
+        raise
+    else:
+        pool.close()
+    finally:
+        pool.join()
+
+
 def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=(),
-              tasks_file=None, resume: bool = False) -> dict:
-    """Every method on n tasks per family. Each finished task is appended to `tasks_file` (one JSON line,
-    after a header line naming the benchmark) as it completes; with `resume`, the tasks already there
-    are not run again. The result does not depend on workers or resumes (timings aside)."""
-    header = _header(seed, methods, duration, settings)
+              tasks_file=None, resume: bool = False, grid=(), dask: str | None = None) -> dict:
+    """Every method on n tasks per family, for every grid combination (`combinations`). Each finished
+    task is appended to `tasks_file` (one JSON line, after a header line naming the benchmark) as it
+    completes; with `resume`, the tasks already there are not run again. The result does not depend on
+    workers, the executor (`dask`) or resumes (timings and memory aside)."""
+    header = _header(seed, methods, duration, settings, grid)
+    combos = combinations(settings, grid)
     done = {}
     if tasks_file is not None and resume and os.path.exists(tasks_file):
         done = read_tasks_file(tasks_file, header)
-    keys = [(FAMILIES.index(fam), i) for fam in FAMILIES for i in range(n)]
+    keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in FAMILIES for i in range(n)]
     kept = dict(done)  # the file keeps every task it had, also those beyond this n
     done = {k: done[k] for k in keys if k in done}
-    jobs = [(seed, FAMILIES[f], i, tuple(methods), duration, tuple(settings)) for f, i in keys if (f, i) not in done]
-    sink = None
-    if tasks_file is not None:
-        os.makedirs(os.path.dirname(os.path.abspath(tasks_file)), exist_ok=True)
-        sink = open(tasks_file, "w")
-        sink.write(json.dumps(header) + "\n")
-        for k in sorted(kept):  # rewritten whole: a line cut short by a kill is dropped
-            sink.write(json.dumps({"records": kept[k]}) + "\n")
-        sink.flush()
+    items = [(c, (seed, FAMILIES[f], i, tuple(methods), duration, combos[c])) for c, f, i in keys if (c, f, i) not in done]
     results = dict(done)
-    pool = None
-    if workers <= 1 or len(jobs) <= 1:
-        it = map(run_task, jobs)
-    else:
-        import multiprocessing as mp
-        pool = mp.get_context("spawn").Pool(min(workers, len(jobs)), initializer=_ignore_sigint)
-        it = pool.imap_unordered(run_task, jobs)
     from diagrams.progress import progress as bar
-    try:
-        with bar(len(keys), "task", progress, desc="bench", initial=len(done)) as shown:
-            for records in it:
-                results[task_key(records[0])] = records
-                if sink is not None:
-                    sink.write(json.dumps({"records": records}) + "\n")
-                    sink.flush()
-                shown.update(1)
-    except BaseException:
-        if pool is not None:
-            pool.terminate()
-            pool = None
-        raise
-    finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
-        if sink is not None:
-            sink.close()
-    records = [r for k in sorted(results) for r in results[k]]
-    return {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
-            "settings": header["bench"]["settings"], "resumed_tasks": len(done),
-            "methods": summarize(records, methods), "tasks": records}
+    with _results(items, workers, dask) as finished:  # first: a cluster that cannot be had changes nothing
+        sink = None
+        if tasks_file is not None:
+            os.makedirs(os.path.dirname(os.path.abspath(tasks_file)), exist_ok=True)
+            sink = open(tasks_file, "w")
+            sink.write(json.dumps(header) + "\n")
+            for k in sorted(kept):  # rewritten whole: a line cut short by a kill is dropped
+                sink.write(_line(k, kept[k]))
+            sink.flush()
+        try:
+            with bar(len(keys), "task", progress, desc="bench", initial=len(done)) as shown:
+                for combo, records in finished:
+                    key = task_key(records[0], combo)
+                    results[key] = records
+                    if sink is not None:
+                        sink.write(_line(key, records))
+                        sink.flush()
+                    shown.update(1)
+        finally:
+            if sink is not None:
+                sink.close()
+    rss = [r.get("worker_rss_mib") for k in results for r in results[k] if r.get("worker_rss_mib") is not None]
+    out = {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
+           "settings": header["bench"]["settings"], "resumed_tasks": len(done),
+           "executor": "dask" if dask else ("pool" if workers > 1 and len(items) > 1 else "process"),
+           "max_worker_rss_mib": max(rss) if rss else None}
+    if not grid:
+        records = [r for k in sorted(results) for r in results[k]]
+        return {**out, "methods": summarize(records, methods), "tasks": records}
+    blocks, records = [], []
+    for c, combo in enumerate(combos):
+        rs = [dict(r, combo=c) for k in sorted(results) if k[0] == c for r in results[k]]
+        records += rs
+        swept = combo[len(settings):]
+        blocks.append({"values": {f"{b}.{f}": v for b, f, v in swept},
+                       "settings": [f"{b}.{f}={v}" for b, f, v in combo], "methods": summarize(rs, methods)})
+    return {**out, "grid": {"parameters": header["bench"]["grid"], "combinations": blocks}, "tasks": records}
 
 
-def markdown(summary: dict) -> str:
-    cols = ["method", "family", "n", "errors", "collision", "violation", "reach", "one reached", "settled", "deadlock",
-            "min dist [m] p5/med",
-            "time to goal [s] med", "path [m] med", "chatter med", "QP fails", "step µs med/p99"]
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for m, fams in summary["methods"].items():
+_COLUMNS = ["method", "family", "n", "errors", "collision", "violation", "reach", "one reached", "settled", "deadlock",
+            "min dist [m] p5/med", "time to goal [s] med", "path [m] med", "chatter med", "QP fails", "step µs med/p99"]
+
+
+def _rows(methods: dict) -> list[str]:
+    lines = []
+    for m, fams in methods.items():
         for fam, s in fams.items():
             md, tg, pl, ch, st = (s["min_distance_m"], s["time_to_goal_s"], s["path_length_m"], s["chatter"],
                                   s["controller_step_us"])
@@ -402,10 +524,25 @@ def markdown(summary: dict) -> str:
                 f"{pl['median']:.2f}" if pl else "-", f"{ch['median']:.3g}" if ch else "-",
                 "-" if s["qp_failure_steps"] is None else str(s["qp_failure_steps"]),
                 f"{st['median']:.0f}/{st['p99']:.0f}" if st else "-"]) + " |")
+    return lines
+
+
+def markdown(summary: dict) -> str:
+    """The summary table; with a grid, one row group per combination (a bold row naming its values)."""
+    lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
+    if "grid" not in summary:
+        return "\n".join(lines + _rows(summary["methods"])) + "\n"
+    for block in summary["grid"]["combinations"]:
+        name = ", ".join(f"{k} = {v}" for k, v in block["values"].items())
+        lines.append(f"| **{name}** |" + " |" * (len(_COLUMNS) - 1))
+        lines += _rows(block["methods"])
     return "\n".join(lines) + "\n"
 
 
 def plot(summary: dict, out_dir) -> list:
+    """The min-distance and time-to-goal box plots per family (with a grid: `plot_grid`)."""
+    if "grid" in summary:
+        return [plot_grid(summary, out_dir)]
     from pathlib import Path
     import matplotlib
     matplotlib.use("Agg")
@@ -433,3 +570,44 @@ def plot(summary: dict, out_dir) -> list:
         plt.close(fig)
         files.append(out_dir / fname)
     return files
+
+
+def plot_grid(summary: dict, out_dir) -> "Path":
+    """bench_grid.png: reach rate, safety-violation rate and median time to goal (all families'
+    completed runs) against each swept parameter, one line per method; where several parameters
+    are swept, each point pools the runs of every combination with that value."""
+    from pathlib import Path
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    blocks = summary["grid"]["combinations"]
+    params = list(blocks[0]["values"])
+    methods = list(blocks[0]["methods"])
+    runs = [r for r in summary["tasks"] if "error" not in r]
+    rows = (("reach rate", lambda rs: float(np.mean([r["reached"] for r in rs]))),
+            ("safety violation rate", lambda rs: float(np.mean([r["safety_violated"] for r in rs]))),
+            ("time to goal [s], median", lambda rs: float(np.median(
+                [r["time_to_goal_s"] for r in rs if r["time_to_goal_s"] is not None] or [math.nan]))))
+    fig, axes = plt.subplots(len(rows), len(params), figsize=(4.2 * len(params), 8), squeeze=False, sharex="col")
+    for j, p in enumerate(params):
+        values = sorted({b["values"][p] for b in blocks})
+        for m in methods:
+            per_value = []
+            for v in values:
+                combos = {c for c, b in enumerate(blocks) if b["values"][p] == v}
+                per_value.append([r for r in runs if r["method"] == m and r["combo"] in combos])
+            for i, (label, f) in enumerate(rows):
+                axes[i][j].plot(values, [f(rs) if rs else math.nan for rs in per_value], "o-", label=m)
+        for i, (label, _) in enumerate(rows):
+            axes[i][j].set_ylabel(label if j == 0 else "")
+            axes[i][j].grid(alpha=0.3)
+        axes[-1][j].set_xlabel(p)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"bench grid: n = {summary['n_per_family']} per family, seed {summary['seed']}")
+    fig.tight_layout()
+    path = out_dir / "bench_grid.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -100,15 +100,78 @@ class TestBenchRun(unittest.TestCase):
 
 
 def strip(d):
-    """A bench JSON without its timings (measurements) and resume count: everything else must match."""
+    """A bench JSON without its measurements (timings, memory), executor and resume count: everything
+    else must match whatever ran it."""
     d = json.loads(json.dumps(d))
-    d.pop("resumed_tasks", None)
-    for fams in d["methods"].values():
-        for metrics in fams.values():
-            metrics.pop("controller_step_us")
+    for key in ("resumed_tasks", "executor", "max_worker_rss_mib"):
+        d.pop(key, None)
+    blocks = [d["methods"]] if "methods" in d else [b["methods"] for b in d["grid"]["combinations"]]
+    for methods in blocks:
+        for fams in methods.values():
+            for metrics in fams.values():
+                metrics.pop("controller_step_us")
     for t in d["tasks"]:
         t.pop("controller_step_us", None)
+        t.pop("worker_rss_mib", None)
     return d
+
+
+def _run(*args, timeout=900):
+    return subprocess.run([sys.executable, str(ROOT / "run_sim.py"), *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout)
+
+
+class TestDaskAndGrid(unittest.TestCase):
+    """`--dask local` gives the pool's table; a grid runs every combination on the same tasks."""
+
+    ARGS = ["bench", "--n", "1", "--seed", "3", "--methods", "quintic", "vp_apf", "--duration", "1.0",
+            "--workers", "2", "--grid", "vp_apf.zeta=3,12", "--grid", "vp_apf.p1=0.05,0.1"]
+
+    def test_dask_local_equals_the_pool_and_the_grid_is_complete(self):
+        with tempfile.TemporaryDirectory() as d:
+            out = {}
+            for name, extra in (("pool", []), ("dask", ["--dask", "local"])):
+                path = Path(d) / f"{name}.json"
+                r = _run(*self.ARGS, *extra, "--json", str(path), "--plots", str(Path(d) / name))
+                self.assertEqual(r.returncode, 0, r.stderr[-3000:])
+                out[name] = json.loads(path.read_text())
+                self.assertTrue((Path(d) / name / "bench_grid.png").stat().st_size > 10_000)
+            self.assertEqual((out["pool"]["executor"], out["dask"]["executor"]), ("pool", "dask"))
+            self.assertEqual(strip(out["pool"]), strip(out["dask"]))
+            self.assertIn("**vp_apf.zeta = 12.0, vp_apf.p1 = 0.1**", r.stdout)  # one row group per combination
+        data = out["pool"]
+        blocks = data["grid"]["combinations"]
+        self.assertEqual([b["values"] for b in blocks],
+                         [{"vp_apf.zeta": z, "vp_apf.p1": p} for z in (3.0, 12.0) for p in (0.05, 0.1)])
+        self.assertEqual(len(data["tasks"]), 4 * len(bench.FAMILIES) * 2)
+        # the same tasks in every combination: the quintic ignores vp_apf's parameters, so its runs agree
+        quintic = {}
+        for t in data["tasks"]:
+            if t["method"] == "quintic":
+                quintic.setdefault((t["family"], t["index"]), set()).add(t["min_distance_m"])
+        self.assertTrue(all(len(v) == 1 for v in quintic.values()), quintic)
+        # and the swept parameter reached the law: ζ changes vp_apf's runs
+        vp = {(t["combo"], t["family"]): t["path_length_m"] for t in data["tasks"] if t["method"] == "vp_apf"}
+        self.assertNotEqual(vp[(0, "free")], vp[(2, "free")])
+        self.assertIsNotNone(data["max_worker_rss_mib"])
+
+    def test_bad_grid_and_dask_are_one_line_errors_before_anything_runs(self):
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "b.json"
+            for extra, needle in ((["--grid", "vp_apf.nosuch=1,2"], "vp_apf has no field 'nosuch'"),
+                                  (["--grid", "vp_apf.zeta=3,x"], "'x' is not a float"),
+                                  (["--grid", "vp_apf.zeta=3,-1"], "zeta"),
+                                  (["--grid", "nosuch.zeta=1"], "no parameter block 'nosuch'"),
+                                  (["--grid", "vp_apf.zeta"], "expected BLOCK.FIELD=V1,V2"),
+                                  (["--set", "vp_apf.zeta=3", "--grid", "vp_apf.zeta=1,2"], "already swept or set"),
+                                  (["--dask", "nowhere"], "expected `local` or a scheduler address"),
+                                  (["--dask", "tcp://127.0.0.1:9"], "cannot reach the scheduler")):
+                with self.subTest(extra):
+                    r = _run("bench", "--n", "1", "--methods", "quintic", *extra, "--json", str(path), timeout=120)
+                    self.assertEqual(r.returncode, 2, r.stderr)
+                    self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+                    self.assertIn(needle, r.stderr)
+                    self.assertFalse(bench.tasks_file_for(path).exists())  # nothing ran
 
 
 class TestBenchLosesNothing(unittest.TestCase):
