@@ -62,7 +62,7 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
         checker, arms = make_collision_checker(scenario)
         planner = DualArmPlanner(checker=checker, arms=arms,
                                  safety_distance=scenario.safety_distance, margin=P.plan_margin,
-                                 joint_margin=P.limit_band)
+                                 joint_margin=P.limit_band, ik_iterations=P.ik_iterations)
         law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,
                                   scenario.control_period, scenario.goal_tolerance, station.q0, P,
                                   seed=scenario.seed, planner=planner, inspector=inspector)

@@ -179,6 +179,10 @@ class VpApfPlusParams(VpApfParams):
         critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
         limit_band: [rad], limit_gain: [1/s], the joint-limit term (null_space).
         watchdog_speed: [rad/s], watchdog_time, yield_time: [s].
+        ik_iterations: SNOPT's major iterations limit of each goal-posture IK solve (0: SNOPT's own,
+            1000). The solves that succeed take few; the ones that fail (most of them on conflicting
+            goals) ran to the limit and were most of the planning time (bench: 10 s of one
+            conflicting task's 12 s start), so they are cut at 100.
         damper_rate: γ [1/s], the velocity damper: for every repelling pair the commanded q̇ may
             close the pair's distance at most at γ ρ (ḋ ≥ −γ ρ, the form of NEO, mink and pink's
             barrier), enforced last by projecting q̇; 0 switches it off.
@@ -206,9 +210,12 @@ class VpApfPlusParams(VpApfParams):
     watchdog_time: float = 0.5
     yield_time: float = 3.0
     damper_rate: float = 5.0
+    ik_iterations: int = 100
 
     def validate(self, prefix: str = "vp_apf_plus") -> None:
         super().validate(prefix)
+        if isinstance(self.ik_iterations, bool) or not isinstance(self.ik_iterations, int) or self.ik_iterations < 0:
+            raise ValueError(f"{prefix}.ik_iterations must be a non-negative integer, got {self.ik_iterations!r}")
         if self.leader not in LEADERS:
             raise ValueError(f"{prefix}.leader must be one of {', '.join(LEADERS)}, got {self.leader!r}")
         for name in ("goal_posture", "plan", "null_space", "watchdog"):

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.solvers import Solve
+from pydrake.solvers import SnoptSolver, Solve
 
 
 class DualArmPlanner:
@@ -39,10 +39,11 @@ class DualArmPlanner:
         joint_margin: [rad], goal postures keep their joints this far inside the joint limits where
             they can (the law's joint-limit term pushes joints out of that band, and a posture inside
             it would be fought by it).
+        ik_iterations: SNOPT's major iterations limit of each posture IK solve (0: SNOPT's default).
     """
 
     def __init__(self, *, checker, arms, safety_distance: float, margin: float, edge_step: float = 0.02,
-                 joint_margin: float = 0.0):
+                 joint_margin: float = 0.0, ik_iterations: int = 0):
         self.checker, self.arms = checker, tuple(arms)
         self._model = checker.model()
         self.plant = self._model.plant()
@@ -58,6 +59,7 @@ class DualArmPlanner:
         for a in self.arms:
             self.q_lower[a.q_indices], self.q_upper[a.q_indices] = a.q_lower, a.q_upper
         self.joint_margin = float(joint_margin)
+        self.ik_iterations = int(ik_iterations)
 
     def set_margin(self, margin: float) -> None:
         """Postures and paths from now on keep the arms d + margin apart."""
@@ -119,6 +121,8 @@ class DualArmPlanner:
             ok = lo < hi
             prog.AddBoundingBoxConstraint(lo[ok], hi[ok], ik.q()[ok])
         prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
+        if self.ik_iterations:  # deterministic, unlike a time limit
+            prog.SetSolverOption(SnoptSolver.id(), "Major iterations limit", self.ik_iterations)
         for nudge in (0.0, 0.02):  # a singular guess (arms stretched) can stall SNOPT: nudge it once
             prog.SetInitialGuess(ik.q(), guess + nudge * np.sin(np.arange(len(guess)) + 1.0))
             result = Solve(prog)
