@@ -227,7 +227,9 @@ def run_task(job) -> list[dict]:
     global _SAMPLER
     import logging
     from diagrams.simulation import build_simulation
-    logging.getLogger("drake").setLevel(logging.WARNING)  # the collision checker's INFO line per run
+    # The collision checker's INFO line per run, and the QP peer's per-update "QP failed" warning (a
+    # line of several hundred characters each; the table counts them: QP fails).
+    logging.getLogger("drake").setLevel(logging.ERROR)
     seed, family, index, methods, duration, settings = job
     base = apply_settings(Scenario(duration=duration), settings)
     try:
