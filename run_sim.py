@@ -6,7 +6,8 @@ Usage:
   python run_sim.py compare [SCENARIO] [--scenario-file PATH] [--duration S] [--seed N] [--json PATH]
                     [--plots DIR] [--record DIR]
   python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--set BLOCK.FIELD=VALUE]
-                          [--duration S] [--json PATH] [--plots DIR] [--resume]
+                          [--grid BLOCK.FIELD=V1,V2,...] [--dask local|ADDRESS] [--duration S]
+                          [--json PATH] [--plots DIR] [--resume]
   python run_sim.py perf [--repeat R] [--json PATH]
   python run_sim.py list
 
@@ -18,7 +19,8 @@ run is headless unless --meshcat (serve on localhost, replay in the browser, wai
 coloured by clearance) is given. `compare` runs hold, quintic, t_apf, vp_apf, vp_apf_plus and
 diffik_qp on the scenario, prints the paper's Table 2 in our terms, writes Figures 7, 9, 10, 11 and
 14 into --plots (default out/) and, with --record DIR, one replay per method. `bench` is the
-randomized safety benchmark, `perf` the speed one, `list` names the scenarios and methods. The old
+randomized safety benchmark (--grid sweeps parameters on the same tasks, --dask runs it on a Dask
+cluster), `perf` the speed one, `list` names the scenarios and methods. The old
 spellings `python run_sim.py SCENARIO --compare` and `--list` still work.
 
 Exit codes: 0 success, 2 bad input, 1 a run that Drake could not finish, 130 interrupted (each error
