@@ -155,6 +155,21 @@ class TestDaskAndGrid(unittest.TestCase):
         self.assertNotEqual(vp[(0, "free")], vp[(2, "free")])
         self.assertIsNotNone(data["max_worker_rss_mib"])
 
+    def test_dask_resumes_the_pools_tasks_file(self):
+        """One tasks file whatever runs the tasks: the pool's n = 1 file, resumed to n = 2 on Dask,
+        gives the table of a pool run with n = 2 (a grid of 2, so lines carry their combination)."""
+        args = ["bench", "--seed", "4", "--methods", "quintic", "--duration", "0.5", "--workers", "2",
+                "--grid", "vp_apf.zeta=3,12"]
+        with tempfile.TemporaryDirectory() as d:
+            part, full = Path(d) / "part.json", Path(d) / "full.json"
+            for extra in (["--n", "1", "--json", str(part)], ["--n", "2", "--json", str(full)]):
+                r = _run(*args, *extra)
+                self.assertEqual(r.returncode, 0, r.stderr[-3000:])
+            r = _run(*args, "--n", "2", "--json", str(part), "--dask", "local", "--resume")
+            self.assertEqual(r.returncode, 0, r.stderr[-3000:])
+            self.assertIn("resumed: 6 tasks", r.stdout)  # 3 families × 2 combinations
+            self.assertEqual(strip(json.loads(part.read_text())), strip(json.loads(full.read_text())))
+
     def test_bad_grid_and_dask_are_one_line_errors_before_anything_runs(self):
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "b.json"
