@@ -145,7 +145,8 @@ def summary(m: dict, json_path: Path | None = None) -> str:
         lines.append(("yielded", f"the {m['yielded']} arm gave way"))
     step = m.get("controller_step_us")
     lines.append(("iterations", f"{m['iterations']} ({m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.2f} s"
-                  + (f", update {step['median']:.0f} µs median" if step else "") + ")"))
+                  + (f", update {step['median']:.0f} µs median" if step else "")
+                  + (f", planning {m['planning_time_s']:.2f} s" if m.get("planning_time_s") is not None else "") + ")"))
     if json_path:
         lines.append(("metrics", str(json_path)))
     width = max(len(k) for k, _ in lines)

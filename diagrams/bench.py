@@ -163,6 +163,7 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "time_to_goal_s": max(ttg.values()) if reached and None not in ttg.values() else None,
             "path_length_m": round(path, 6), "chatter": round(chatter, 3),
             "qp_failure_steps": metrics["qp_failure_steps"], "controller_step_us": metrics["controller_step_us"],
+            "planning_time_s": metrics.get("planning_time_s"),
             "backend": metrics.get("backend"),
             "goal_error_m": metrics["goal_error_m"]}
 

@@ -84,6 +84,8 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "time_to_goal_s": time_to_goal,
         "iterations": iterations,
         "controller_step_us": step_us,
+        "planning_time_s": (_round(sum(sim.controller.planning_times_s), 4)
+                            if hasattr(sim.controller, "planning_times_s") else None),
         "qp_failure_steps": getattr(sim.controller, "qp_failure_steps", None),
         "backend": getattr(sim.controller, "backend", None),
         **_law_summary(sim),

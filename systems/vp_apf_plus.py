@@ -120,6 +120,7 @@ class VpApfPlusController(VpApfController):
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
                                                     update=self._supervise)
         self.DeclareStateOutputPort("plan_status", self._mem_index)
+        self.planning_times_s: list[float] = []  # a side channel (each plan's wall time): nothing reads it in a run
 
     # -- plans (in events, never per step) --------------------------------------------------------
     def _ee_positions(self, q) -> np.ndarray:
@@ -228,7 +229,9 @@ class VpApfPlusController(VpApfController):
 
     def _initialize(self, context, state):
         q = self._state_port.Eval(context)[:self._nq]
+        t0 = time.perf_counter()
         plan = self._make_plan(q, self._goals_now(context), attempt=0)
+        self.planning_times_s.append(time.perf_counter() - t0)
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         mem = state.get_mutable_discrete_state(self._mem_index).get_mutable_value()
         mem[:] = 0.0
@@ -257,7 +260,9 @@ class VpApfPlusController(VpApfController):
         if new is None:
             return
         mem[REPLANS] += 1.0
+        t0 = time.perf_counter()
         plan = self._make_plan(q, goals, attempt=int(mem[REPLANS]), yield_leader=leader)
+        self.planning_times_s.append(time.perf_counter() - t0)
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         mem[S] = mem[TIMER] = mem[FLAG] = 0.0
         mem[YIELDING] = plan.yielding

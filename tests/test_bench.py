@@ -112,6 +112,7 @@ def strip(d):
                 metrics.pop("controller_step_us")
     for t in d["tasks"]:
         t.pop("controller_step_us", None)
+        t.pop("planning_time_s", None)
         t.pop("worker_rss_mib", None)
     return d
 

@@ -68,10 +68,22 @@ class TestCli(unittest.TestCase):
                     self.assertEqual(run_sim.main(["crossing", "--method", method, "--duration", "2", "--seed", "4",
                                                    "--json", str(out)]), 0)
                     m = json.loads(out.read_text())
-                    m.pop("wall_time_s"), m.pop("controller_step_us")
+                    m.pop("wall_time_s"), m.pop("controller_step_us"), m.pop("planning_time_s")
                     runs.append(m)
                 with self.subTest(method):
                     self.assertEqual(runs[0], runs[1])
+
+    def test_vp_apf_plus_reports_its_planning_time(self):
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "m.json"
+            rc, text, err = _main("crossing", "--method", "vp_apf_plus", "--duration", "0.5", "--json", str(out))
+            self.assertEqual(rc, 0, err)
+            m = json.loads(out.read_text())
+        self.assertGreater(m["planning_time_s"], 0.0)  # the initialization event's plan, outside wall_time_s
+        self.assertRegex(text, r"planning \d+\.\d\d s\)")
+        rc, text, _ = _main("crossing", "--method", "vp_apf", "--duration", "0.2", "--format", "json")
+        self.assertIsNone(json.loads(text)["planning_time_s"])
 
     def test_summary_marks_a_violation_and_a_collision(self):
         m = {"scenario": "s", "method": "quintic", "seed": 0, "safety_distance_m": 0.1, "min_distance_m": 0.05,
@@ -135,7 +147,7 @@ class TestSubcommands(unittest.TestCase):
                 self.assertEqual(rc, 0, err)
                 self.assertIn("crossing, method hold", out)
                 m = json.loads(path.read_text())
-                runs.append({k: v for k, v in m.items() if k not in ("wall_time_s", "controller_step_us")})
+                runs.append({k: v for k, v in m.items() if k not in ("wall_time_s", "controller_step_us", "planning_time_s")})
             self.assertEqual(runs[0], runs[1])
 
     def test_list_and_its_old_spelling(self):
