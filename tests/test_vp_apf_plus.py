@@ -181,6 +181,7 @@ class TestRuns(unittest.TestCase):
         for m in (a, b):
             m.pop("wall_time_s")
             m.pop("controller_step_us")
+            self.assertGreater(m.pop("planning_time_s"), 0.0)  # a timing
         self.assertEqual(a, b)
 
 
