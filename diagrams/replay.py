@@ -9,7 +9,7 @@ from pydrake.geometry import (IllustrationProperties, MeshcatVisualizer, Meshcat
                               RoleAssign, Sphere)
 from pydrake.math import RigidTransform
 
-from diagrams.station import DualArmStation, _arm_geometry_if_needed
+from diagrams.station import DualArmStation, arm_geometry_if_needed
 from systems.closest_pair_marker import ClosestPairMarker
 
 ARM_COLOURS = {"left": Rgba(0.15, 0.4, 0.85, 1.0), "right": Rgba(0.9, 0.45, 0.1, 1.0)}
@@ -55,7 +55,7 @@ def add_replay(builder, station: DualArmStation, scenario, meshcat) -> MeshcatVi
                                                 MeshcatVisualizerParams(publish_period=1 / FPS))
     marker = builder.AddNamedSystem("closest_pair_marker", ClosestPairMarker(
         meshcat, scenario.safety_distance, _influence_distance(scenario), period=1 / FPS,
-        arm_geometry=_arm_geometry_if_needed(station.plant, station.scene_graph, station.arms)))
+        arm_geometry=arm_geometry_if_needed(station.plant, station.scene_graph, station.arms)))
     builder.Connect(station.query_output, marker.get_input_port())
     for arm, goal in zip(station.arms, (scenario.goal_left, scenario.goal_right)):
         c = ARM_COLOURS[arm.name]

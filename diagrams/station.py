@@ -107,7 +107,7 @@ def load_dual_arm(plant, scene_graph, scenario: Scenario):
     return arms
 
 
-def _arm_geometry_if_needed(plant, scene_graph, arms):
+def arm_geometry_if_needed(plant, scene_graph, arms):
     """The arms' proximity geometry ids where the robot has collision geometry elsewhere too, else
     None (then SceneGraph, with the station's filters, reports left-vs-right pairs only)."""
     from pydrake.geometry import Role
@@ -219,7 +219,7 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
         builder.Connect(total.get_output_port(), plant.get_actuation_input_port(arm.instance))
 
     monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(
-        scene_graph.model_inspector(), arm_geometry=_arm_geometry_if_needed(plant, scene_graph, arms)))
+        scene_graph.model_inspector(), arm_geometry=arm_geometry_if_needed(plant, scene_graph, arms)))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
     period = scenario.control_period
     loggers = {

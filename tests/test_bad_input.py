@@ -3,9 +3,7 @@ are checked before anything runs, and a property test draws scenario files from 
 and corrupted values, corrupted YAML) and runs `run_sim.main()` in-process: exit 0 or 2, and on 2
 one line on stderr."""
 
-import contextlib
 import dataclasses
-import io
 import json
 import math
 import tempfile
@@ -15,16 +13,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-import run_sim
+from in_process import run_main as main
 from diagrams.scenario import METHODS, Scenario
-
-
-def main(*args):
-    """run_sim.main in-process: (exit code, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = run_sim.main(list(args))
-    return rc, out.getvalue(), err.getvalue()
 
 
 class TestRefusedSettings(unittest.TestCase):

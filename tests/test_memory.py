@@ -5,6 +5,7 @@ import gc
 import os
 import unittest
 
+from diagrams.bench import worker_rss_mib as rss_mib
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
 
@@ -12,11 +13,6 @@ METHODS = ("hold", "quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 ROUNDS = 5  # 30 builds
 WARM_UP_ROUNDS = 1  # first builds: imports, numba's cache, Drake's one-time allocations
 MAX_GROWTH_MIB_PER_BUILD = 0.5  # without close(): 2.1 (hold) to 2.5 (vp_apf, vp_apf_plus) MiB a build
-
-
-def rss_mib() -> float:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def live(type_name: str) -> int:

@@ -1,8 +1,6 @@
 """The replay: arm colours, goal markers, the closest pair coloured by clearance (against SceneGraph),
 one replay per method from `compare --record`, and the recorded HTML in headless Chromium."""
 
-import contextlib
-import io
 import tempfile
 import unittest
 from pathlib import Path
@@ -11,6 +9,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams, Role
 
 import run_sim
+from in_process import run_main as _main
 from diagrams.browser import inspect_replay, unavailable
 from diagrams.replay import ARM_COLOURS, FPS
 from diagrams.scenario import load_scenario
@@ -19,13 +18,6 @@ from systems.closest_pair_marker import BANDS, PATH, band, closest_pair
 
 ROOT = Path(__file__).resolve().parent.parent
 ARTEFACTS = ROOT / "out" / "test-artifacts"  # ignored by git (out/)
-
-
-def _main(*args):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = run_sim.main(list(args))
-    return rc, out.getvalue(), err.getvalue()
 
 
 class TestBand(unittest.TestCase):

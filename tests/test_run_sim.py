@@ -7,6 +7,7 @@ import unittest
 from pathlib import Path
 
 import run_sim
+from in_process import run_main as _main
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"scenario", "method", "seed", "sim_time_s", "wall_time_s", "safety_distance_m", "min_distance_m",
@@ -124,15 +125,6 @@ class TestCli(unittest.TestCase):
                     self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
                     self.assertIn(needle, r.stderr)
                     self.assertNotIn("Traceback", r.stderr)
-
-
-def _main(*args):
-    import contextlib
-    import io
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = run_sim.main(list(args))
-    return rc, out.getvalue(), err.getvalue()
 
 
 class TestSubcommands(unittest.TestCase):
