@@ -60,22 +60,28 @@ def _norm(x):
 
 
 @jit
-def solve_spd(A, b):
-    """x with A x = b for a symmetric positive definite 3×3 A, by its Cholesky factor A = L Lᵀ
-    (forward then back substitution)."""
-    l00 = math.sqrt(A[0, 0])
-    l10 = A[1, 0] / l00
-    l20 = A[2, 0] / l00
-    l11 = math.sqrt(A[1, 1] - l10 * l10)
-    l21 = (A[2, 1] - l20 * l10) / l11
-    l22 = math.sqrt(A[2, 2] - l20 * l20 - l21 * l21)
-    y0 = b[0] / l00                                              # L y = b
-    y1 = (b[1] - l10 * y0) / l11
-    y2 = (b[2] - l20 * y0 - l21 * y1) / l22
+def cholesky_solve3(a00, a10, a20, a11, a21, a22, b0, b1, b2):
+    """x with A x = b for a symmetric positive definite 3×3 A (its lower triangle given), by its
+    Cholesky factor A = L Lᵀ (forward then back substitution); scalars in, a tuple out."""
+    l00 = math.sqrt(a00)
+    l10 = a10 / l00
+    l20 = a20 / l00
+    l11 = math.sqrt(a11 - l10 * l10)
+    l21 = (a21 - l20 * l10) / l11
+    l22 = math.sqrt(a22 - l20 * l20 - l21 * l21)
+    y0 = b0 / l00                                                # L y = b
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
     x2 = y2 / l22                                                # Lᵀ x = y
     x1 = (y1 - l21 * x2) / l11
     x0 = (y0 - l10 * x1 - l20 * x2) / l00
-    return np.array((x0, x1, x2))
+    return x0, x1, x2
+
+
+@jit
+def solve_spd(A, b):
+    """x with A x = b for a symmetric positive definite 3×3 A (`cholesky_solve3`)."""
+    return np.array(cholesky_solve3(A[0, 0], A[1, 0], A[2, 0], A[1, 1], A[2, 1], A[2, 2], b[0], b[1], b[2]))
 
 
 @jit
@@ -296,15 +302,23 @@ def gram(J):
 
 
 @jit
-def add_damped_pinv(qd, J, v, damping):
-    """q̇ += J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22; finite at
-    singular poses)."""
-    A = gram(J)
-    for i in range(3):
-        A[i, i] += damping * damping
-    x = solve_spd(A, v)
+def add_damped_pinv(qd, J, v, damping, scale=1.0):
+    """q̇ += J⁺ (scale v) with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22;
+    finite at singular poses). This runs at every repelling witness, so J Jᵀ (`gram`'s sums, in
+    its order) stays in scalars: a heap array per call cost more than the arithmetic."""
+    a00 = a10 = a20 = a11 = a21 = a22 = 0.0
     for c in range(J.shape[1]):
-        qd[c] += J[0, c] * x[0] + J[1, c] * x[1] + J[2, c] * x[2]
+        a00 += J[0, c] * J[0, c]
+        a10 += J[0, c] * J[1, c]
+        a20 += J[0, c] * J[2, c]
+        a11 += J[1, c] * J[1, c]
+        a21 += J[1, c] * J[2, c]
+        a22 += J[2, c] * J[2, c]
+    lam2 = damping * damping
+    x0, x1, x2 = cholesky_solve3(a00 + lam2, a10, a20, a11 + lam2, a21, a22 + lam2,
+                                 scale * v[0], scale * v[1], scale * v[2])
+    for c in range(J.shape[1]):
+        qd[c] += J[0, c] * x0 + J[1, c] * x1 + J[2, c] * x2
 
 
 @jit

@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, command_with,
-                             gram, jit, repulsion_speed, select_pairs, serial_chain_geometry, solve_spd, telemetry,
+from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, cholesky_solve3,
+                             command_with, gram, jit, repulsion_speed, select_pairs, serial_chain_geometry, telemetry,
                              vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
@@ -69,10 +69,10 @@ def null_space_projector(J_E, arm_of_v):
         A = gram(J)
         if _det3(A) > 1e-9 * (A[0, 0] + A[1, 1] + A[2, 2]) ** 3:
             A_inv = np.zeros((3, 3))
-            for i in range(3):
-                e_i = np.zeros(3)
-                e_i[i] = 1.0
-                A_inv[:, i] = solve_spd(A, e_i)
+            for i in range(3):  # column i solves A x = e_i
+                A_inv[0, i], A_inv[1, i], A_inv[2, i] = cholesky_solve3(
+                    A[0, 0], A[1, 0], A[2, 0], A[1, 1], A[2, 1], A[2, 2], 1.0 if i == 0 else 0.0,
+                    1.0 if i == 1 else 0.0, 1.0 if i == 2 else 0.0)
             for a in range(nv):
                 if arm_of_v[a] != k:
                     continue
@@ -116,14 +116,13 @@ def _mat_vec(A, x):
 
 
 @jit
-def _mat_mat(A, B):
-    out = np.zeros((A.shape[0], B.shape[1]))
+def _mat_mat_into(out, A, B):
+    out[:] = 0.0
     for i in range(A.shape[0]):
         for k in range(A.shape[1]):
             if A[i, k] != 0.0:
                 for j in range(B.shape[1]):
                     out[i, j] += A[i, k] * B[k, j]
-    return out
 
 
 @jit
@@ -156,12 +155,14 @@ def joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space,
     qd = qd_ff * free + _mat_vec(N, posture * free)
     for k in range(2):
         add_damped_pinv(qd, J_E[k, 3:], V_att[k], damping)                            # Eq 21
+    JN = np.empty((3, nv))
     for r in range(J_w.shape[0]):
         b = beta[r] if null_space else 0.0
         if b < 1.0:
-            add_damped_pinv(qd, J_w[r], (1.0 - b) * V_w[r], damping)                   # Eq 22
+            add_damped_pinv(qd, J_w[r], V_w[r], damping, 1.0 - b)                      # Eq 22
         if b > 0.0:
-            add_damped_pinv(qd, _mat_mat(J_w[r], N), b * V_w[r], damping)              # in the null space
+            _mat_mat_into(JN, J_w[r], N)
+            add_damped_pinv(qd, JN, V_w[r], damping, b)                                # in the null space
     return qd
 
 
@@ -231,19 +232,21 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
         s_r = repulsion_speed(dist[i] - d, weights[t], c1r, c2r, floor, p1)
         witness_jacobian_into(J_w[t], J_E, p_E, 0, p_l[i], mask[row_l[i]])
         witness_jacobian_into(J_w[m + t], J_E, p_E, 1, p_r[i], mask[row_r[i]])
-        V_w[t], V_w[m + t] = s_l * n_l[i], -s_r * n_l[i]
+        for c in range(3):
+            V_w[t, c], V_w[m + t, c] = s_l * n_l[i, c], -s_r * n_l[i, c]
         if circulation > 0.0:
             # Mirror-image tangential speeds about the axis the pair was given when it came into range.
             slot = row_l[i] * rows + row_r[i]
-            a = axes_old[slot].copy()
+            a = axes_old[slot]
             if not a.any():
                 a = circulation_axis(n_l[i], v_att[0] - v_att[1])
             axes[slot] = a
             t_hat = np.cross(a, n_l[i])
             nt = _norm(t_hat)
             if nt > 1e-9:
-                V_w[t] += circulation * abs(s_l) * t_hat / nt
-                V_w[m + t] -= circulation * abs(s_r) * t_hat / nt
+                for c in range(3):
+                    V_w[t, c] += circulation * abs(s_l) * t_hat[c] / nt
+                    V_w[m + t, c] -= circulation * abs(s_r) * t_hat[c] / nt
         # Task priority away from d, Eq 22's full repulsion inside critical_clearance and on E's link.
         b = min(max(dist[i] - d, 0.0) / max(critical, 1e-12), 1.0)
         beta[t] = 0.0 if on_ee[row_l[i]] else b
