@@ -79,9 +79,11 @@ class Plan:
     kind: str
 
     flags: np.ndarray = field(init=False, repr=False)  # derived: (goal posture found, yielding arm, conflict)
+    arrays: tuple = field(init=False, repr=False)  # derived: the compiled update's (W, E, T, D, targets, flags)
 
     def __post_init__(self):
         object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
+        object.__setattr__(self, "arrays", (self.W, self.E, self.T, self.D, self.targets, self.flags))
 
 
 class VpApfPlusController(VpApfController):
@@ -282,8 +284,7 @@ class VpApfPlusController(VpApfController):
         else:
             geometry, step = self._geometry(context, q, tel), kernels_plus.vp_apf_plus_step
         mem = discrete_state.get_mutable_value(self._mem_index)
-        args = (q, desired, *geometry, self._mask, self._on_ee, plan.W, plan.E, plan.T, plan.D, plan.targets,
-                plan.flags, mem, self._params)
+        args = (q, desired, *geometry, self._mask, self._on_ee, *plan.arrays, mem, self._params)
         _, stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
         if not commanded:
             # Algorithm 1 (as VP-APF) for the stalled arms; the step is a function of its inputs, so it

@@ -154,6 +154,12 @@ class TestVpApfSystem(unittest.TestCase):
             qd = np.zeros(12)
             add_damped_pinv(qd, J, v, 0.05)
             np.testing.assert_allclose(qd, damped_pinv_apply(J, v, 0.05), rtol=1e-10, atol=1e-12)
+            # `scale` (vp_apf_plus's split of a repulsion between Eq 22 and the null space) is the
+            # same arithmetic as scaling v first: equal to the last bit.
+            qd_scaled, qd_scale = np.zeros(12), np.zeros(12)
+            add_damped_pinv(qd_scaled, J, 0.3 * v, 0.05)
+            add_damped_pinv(qd_scale, J, v, 0.05, 0.3)
+            np.testing.assert_array_equal(qd_scale, qd_scaled)
         qd = np.zeros(6)
         add_damped_pinv(qd, np.zeros((3, 6)), np.ones(3), 0.05)  # a singular Jacobian: finite, zero
         self.assertTrue(np.all(qd == 0.0))
