@@ -4,6 +4,9 @@ CollisionConstraint through a SceneGraphCollisionChecker over both arms. Only gl
 
 from __future__ import annotations
 
+import contextlib
+import logging
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -25,8 +28,24 @@ def make_collision_checker(scenario: Scenario):
     rb = RobotDiagramBuilder(time_step=0.0)
     arms = load_dual_arm(rb.plant(), rb.scene_graph(), scenario)
     model = rb.Build()
-    return SceneGraphCollisionChecker(model=model, robot_model_instances=[a.instance for a in arms],
-                                      edge_step_size=0.05, env_collision_padding=0.0, self_collision_padding=0.0), arms
+    with _drake_info_hidden():
+        checker = SceneGraphCollisionChecker(model=model, robot_model_instances=[a.instance for a in arms],
+                                             edge_step_size=0.05, env_collision_padding=0.0,
+                                             self_collision_padding=0.0)
+    return checker, arms
+
+
+@contextlib.contextmanager
+def _drake_info_hidden():
+    """The checker logs "Allocating contexts to support implicit context parallelism" at INFO when it
+    is built (every vp_apf_plus and diffik_qp run): not a line for the user's console. Warnings pass."""
+    log = logging.getLogger("drake")
+    level = log.level
+    log.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        log.setLevel(level)
 
 
 def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffIkIntegrator:

@@ -111,18 +111,6 @@ def _record_vp_apf(scenario: str):
 
 
 def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) -> dict:
-    import logging
-    drake_log = logging.getLogger("drake")
-    level = drake_log.level
-    # The collision checker's INFO line at every build of vp_apf_plus and diffik_qp (as in `bench`).
-    drake_log.setLevel(logging.WARNING)
-    try:
-        return _run_perf(repeat, scenario, progress)
-    finally:
-        drake_log.setLevel(level)
-
-
-def _run_perf(repeat: int, scenario: str, progress: bool) -> dict:
     recorded = _record_vp_apf(scenario)
     for m in RUNS:  # warm-up: imports, first-call costs, caches
         _one(scenario, m, duration=0.5, recorded=recorded)

@@ -27,3 +27,12 @@ class TestDiffIkQp(unittest.TestCase):
         sc.method, sc.duration = "diffik_qp", 0.05
         sim = build_simulation(sc)
         self.assertIsInstance(sim.diagram.GetSubsystemByName("diffik_qp_solver"), DifferentialInverseKinematicsSystem)
+
+    def test_checker_build_prints_no_info_line_and_keeps_the_log_level(self):
+        import logging
+        from diagrams.diffik_qp import make_collision_checker
+        log = logging.getLogger("drake")
+        before = log.level
+        with self.assertNoLogs("drake", level="INFO"):
+            make_collision_checker(load_scenario("paper"))
+        self.assertEqual(log.level, before)
