@@ -290,22 +290,8 @@ def repulsion_speed(rho, w, c1, c2, floor, p1):
 
 
 @jit
-def gram(J):
-    """J Jᵀ of a 3 × n matrix."""
-    A = np.zeros((3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            for c in range(J.shape[1]):
-                A[i, j] += J[i, c] * J[j, c]
-            A[j, i] = A[i, j]
-    return A
-
-
-@jit
-def add_damped_pinv(qd, J, v, damping, scale=1.0):
-    """q̇ += J⁺ (scale v) with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22;
-    finite at singular poses). This runs at every repelling witness, so J Jᵀ (`gram`'s sums, in
-    its order) stays in scalars: a heap array per call cost more than the arithmetic."""
+def gram_lower(J):
+    """The lower triangle (a00, a10, a20, a11, a21, a22) of J Jᵀ for a 3 × n matrix, as scalars."""
     a00 = a10 = a20 = a11 = a21 = a22 = 0.0
     for c in range(J.shape[1]):
         a00 += J[0, c] * J[0, c]
@@ -314,6 +300,22 @@ def add_damped_pinv(qd, J, v, damping, scale=1.0):
         a11 += J[1, c] * J[1, c]
         a21 += J[1, c] * J[2, c]
         a22 += J[2, c] * J[2, c]
+    return a00, a10, a20, a11, a21, a22
+
+
+@jit
+def gram(J):
+    """J Jᵀ of a 3 × n matrix."""
+    a00, a10, a20, a11, a21, a22 = gram_lower(J)
+    return np.array(((a00, a10, a20), (a10, a11, a21), (a20, a21, a22)))
+
+
+@jit
+def add_damped_pinv(qd, J, v, damping, scale=1.0):
+    """q̇ += J⁺ (scale v) with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (Eq 21–22;
+    finite at singular poses). This runs at every repelling witness, so J Jᵀ and its solve stay in
+    scalars: a heap array per call cost more than the arithmetic."""
+    a00, a10, a20, a11, a21, a22 = gram_lower(J)
     lam2 = damping * damping
     x0, x1, x2 = cholesky_solve3(a00 + lam2, a10, a20, a11 + lam2, a21, a22 + lam2,
                                  scale * v[0], scale * v[1], scale * v[2])
