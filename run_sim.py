@@ -23,8 +23,8 @@ randomized safety benchmark (--grid sweeps parameters on the same tasks, --dask 
 cluster), `perf` the speed one, `list` names the scenarios and methods. The old
 spellings `python run_sim.py SCENARIO --compare` and `--list` still work.
 
-Exit codes: 0 success, 2 bad input, 1 a run that Drake could not finish, 130 interrupted (each error
-one line on stderr naming the problem).
+Exit codes: 0 success, 2 bad input, 1 a run that Drake could not finish or a file that could not be
+written, 130 interrupted (each error one line on stderr naming the problem).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 from diagrams.scenario import METHODS, ScenarioError, SimulationError, builtin_scenarios, load_scenario, validate
@@ -170,8 +171,11 @@ def _writable(path: Path | None, option: str, folder: bool = False) -> None:
         target.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ScenarioError(f"{option} {str(path)!r}: cannot create folder {str(target)!r} ({e.strerror})") from None
-    if not os.access(target, os.W_OK | os.X_OK):
-        raise ScenarioError(f"{option} {str(path)!r}: folder {str(target)!r} is not writable")
+    try:  # a real file: os.access says yes to root on a read-only or pseudo file system (/proc)
+        with tempfile.NamedTemporaryFile(dir=target, prefix=".write-check-"):
+            pass
+    except OSError as e:
+        raise ScenarioError(f"{option} {str(path)!r}: cannot write into folder {str(target)!r} ({e.strerror})") from None
 
 
 def _write_json(path: Path, data) -> None:
@@ -376,6 +380,10 @@ def main(argv=None) -> int:
         return 130
     except SimulationError as e:  # Drake stopped the run (diagrams.simulation.Simulation.run)
         print(f"error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:  # a file operation that failed after the checks (a full disk, a folder removed meanwhile)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or e}", file=sys.stderr)
         return 1
 
 

@@ -108,6 +108,8 @@ def load_scenario(name=None, path=None) -> Scenario:
             raise ScenarioError(f"unknown scenario {name!r} (built-in: {', '.join(builtin_scenarios())})")
         path = SCENARIO_DIR / f"{name}.yaml"
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"scenario file {str(path)!r} is a folder, not a file")
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:

@@ -75,6 +75,31 @@ class TestRefusedSettings(unittest.TestCase):
             self.assertOneLineError(["bench", "--duration", "inf"], "duration")
             self.assertOneLineError(["perf", "--json", str(blocker / "p.json")], "is a file")
 
+    @unittest.skipUnless(Path("/proc/self").is_dir(), "needs Linux's /proc")
+    def test_a_folder_that_takes_no_files_is_refused_before_the_run(self):
+        """/proc is a folder that os.access calls writable for root and in which no file can be made
+        (like a read-only mount): refused at the start, for every command that writes."""
+        for args in (["--duration", "0.05", "--record", "/proc/x.html"], ["--duration", "0.05", "--json", "/proc/x.json"],
+                     ["bench", "--json", "/proc/b.json"], ["perf", "--json", "/proc/p.json"]):
+            with self.subTest(args):
+                self.assertOneLineError(args, "cannot write into folder '/proc'")
+
+    def test_a_write_that_fails_after_the_checks_is_one_line(self):
+        from unittest import mock
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "m.json"
+            out.write_text('{"earlier": true}\n')
+            full = OSError(28, "No space left on device", str(out) + ".tmp")
+            with mock.patch("pathlib.Path.write_text", side_effect=full):
+                rc, _, err = main("--duration", "0.05", "--method", "hold", "--json", str(out))
+            self.assertEqual(rc, 1, err)
+            self.assertEqual(err.strip(), f"error: {out}.tmp: No space left on device")
+            self.assertEqual(json.loads(out.read_text()), {"earlier": True})  # nothing already written is lost
+
+    def test_a_scenario_file_that_is_a_folder_is_named_so(self):
+        with tempfile.TemporaryDirectory() as d:
+            self.assertOneLineError(["--scenario-file", d], "is a folder, not a file")
+
     def test_a_failed_run_keeps_an_earlier_json(self):
         with tempfile.TemporaryDirectory() as d:
             out = Path(d) / "m.json"
