@@ -145,7 +145,8 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     if m.get("yielded"):
         lines.append(("yielded", f"the {m['yielded']} arm gave way"))
     step = m.get("controller_step_us")
-    lines.append(("iterations", f"{m['iterations']} ({m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.2f} s"
+    simulated = f"{m['sim_time_s']:.1f}" if m["sim_time_s"] >= 1.0 else f"{m['sim_time_s']:.3g}"  # 0.05 s, not 0.1
+    lines.append(("iterations", f"{m['iterations']} ({simulated} s simulated in {m['wall_time_s']:.2f} s"
                   + (f", update {step['median']:.0f} µs median" if step else "")
                   + (f", planning {m['planning_time_s']:.2f} s" if m.get("planning_time_s") is not None else "") + ")"))
     if json_path:

@@ -113,7 +113,14 @@ def load_scenario(name=None, path=None) -> Scenario:
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
+    if all(not line.strip() or line.lstrip().startswith("#") for line in text.splitlines()):
+        raise ScenarioError(f"scenario file {path.name} holds no settings (it is empty; the keys are those of "
+                            f"{SCENARIO_DIR.name}/paper.yaml)")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
         raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
     validate(scenario)

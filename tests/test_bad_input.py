@@ -96,9 +96,13 @@ class TestRefusedSettings(unittest.TestCase):
             self.assertEqual(err.strip(), f"error: {out}.tmp: No space left on device")
             self.assertEqual(json.loads(out.read_text()), {"earlier": True})  # nothing already written is lost
 
-    def test_a_scenario_file_that_is_a_folder_is_named_so(self):
+    def test_a_scenario_file_that_is_a_folder_or_empty_is_named_so(self):
         with tempfile.TemporaryDirectory() as d:
             self.assertOneLineError(["--scenario-file", d], "is a folder, not a file")
+            for text in ("", "\n# a comment only\n  \n"):
+                with self.subTest(text=text):
+                    self.assertOneLineError(["--scenario-file", self._file(d, text)], "s.yaml holds no settings")
+            self.assertOneLineError(["--scenario-file", self._file(d, "method: hold\nbogus: 1\n")], "bogus")
 
     def test_a_failed_run_keeps_an_earlier_json(self):
         with tempfile.TemporaryDirectory() as d:

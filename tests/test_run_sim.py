@@ -95,6 +95,9 @@ class TestCli(unittest.TestCase):
         self.assertIn("not reached: 0.200 m from its goal", run_sim.summary(m))
         m.update(min_distance_m=-0.01, collided=True)
         self.assertIn("COLLIDED", run_sim.summary(m))
+        self.assertIn("10 (1.0 s simulated in 0.10 s)", run_sim.summary(m))
+        m.update(sim_time_s=0.05)
+        self.assertIn("10 (0.05 s simulated in 0.10 s)", run_sim.summary(m))  # a short run is not rounded up
 
     def test_bad_input_is_one_line_and_exit_2(self):
         import tempfile
