@@ -69,7 +69,7 @@ def plot_velocity_torque(tr, path):
 
 
 def plot_distance(traces, path, title="distance between the arms (cf. Figure 11)"):
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = plt.subplots(figsize=(9.5, 4))
     for tr in traces:
         ax.plot(tr["t"], tr["distance"], label=tr["method"])
     ax.axhline(traces[0]["safety_distance"], color="k", ls="--", lw=1, label="safety distance d")
@@ -78,7 +78,7 @@ def plot_distance(traces, path, title="distance between the arms (cf. Figure 11)
     ax.set_ylabel("min signed distance [m]")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))  # outside: never over a trace
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
