@@ -555,19 +555,24 @@ def plot(summary: dict, out_dir) -> list:
     files = []
     methods = list(summary["methods"])
     for key, label, fname in (("min_distance_m", "minimum distance between the arms [m]", "bench_min_distance.png"),
-                              ("time_to_goal_s", "time to goal [s] (reached runs)", "bench_time_to_goal.png")):
+                              ("time_to_goal_s", "time to goal [s] (runs that reached)", "bench_time_to_goal.png")):
         fig, axes = plt.subplots(1, len(FAMILIES), figsize=(13, 4), sharey=True)
         for ax, fam in zip(axes, FAMILIES):
-            data = [[r[key] for r in summary["tasks"] if r["method"] == m and r["family"] == fam
-                     and r.get(key) is not None] for m in methods]
-            ax.boxplot([d if d else [math.nan] for d in data], tick_labels=methods)
+            runs = [[r for r in summary["tasks"] if r["method"] == m and r["family"] == fam] for m in methods]
+            data = [[r[key] for r in rs if r.get(key) is not None] for rs in runs]
+            # Under each box, how many of the method's runs it holds: "0/6" is a method that never
+            # reached, not a missing one.
+            ticks = [f"{m}\n{len(d)}/{len(rs)}" for m, d, rs in zip(methods, data, runs)]
+            ax.boxplot([d if d else [math.nan] for d in data], tick_labels=ticks)
             if key == "min_distance_m":
-                ax.axhline(summary["safety_distance_m"], color="k", ls="--", lw=1)
-                ax.axhline(0.0, color="r", ls=":", lw=1)
+                ax.axhline(summary["safety_distance_m"], color="k", ls="--", lw=1, label="safety distance d")
+                ax.axhline(0.0, color="r", ls=":", lw=1, label="contact")
             ax.set_title(fam)
             ax.tick_params(axis="x", rotation=30)
             ax.grid(alpha=0.3)
         axes[0].set_ylabel(label)
+        if key == "min_distance_m":
+            axes[-1].legend(fontsize=8, loc="upper right")
         fig.tight_layout()
         fig.savefig(out_dir / fname, dpi=110)
         plt.close(fig)
