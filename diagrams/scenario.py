@@ -118,7 +118,7 @@ def load_scenario(name=None, path=None) -> Scenario:
         raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
     if all(not line.strip() or line.lstrip().startswith("#") for line in text.splitlines()):
         raise ScenarioError(f"scenario file {path.name} holds no settings (it is empty; the keys are those of "
-                            f"{SCENARIO_DIR.name}/paper.yaml)")
+                            "models/scenarios/paper.yaml)")
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
