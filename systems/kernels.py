@@ -79,12 +79,6 @@ def cholesky_solve3(a00, a10, a20, a11, a21, a22, b0, b1, b2):
 
 
 @jit
-def solve_spd(A, b):
-    """x with A x = b for a symmetric positive definite 3×3 A (`cholesky_solve3`)."""
-    return np.array(cholesky_solve3(A[0, 0], A[1, 0], A[2, 0], A[1, 1], A[2, 1], A[2, 2], b[0], b[1], b[2]))
-
-
-@jit
 def _compose_into(X_AC, X_AB, X_BC):
     """X_AC = X_AB X_BC for 4×4 poses, written into X_AC (plain loops: no temporaries)."""
     for i in range(3):

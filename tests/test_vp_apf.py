@@ -145,12 +145,13 @@ class TestVpApfSystem(unittest.TestCase):
         self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
 
     def test_compiled_damped_inverse_equals_numpys(self):
-        from systems.kernels import add_damped_pinv, solve_spd
+        from systems.kernels import add_damped_pinv, cholesky_solve3
         rng = np.random.default_rng(8)
         for _ in range(50):
             J, v = rng.normal(size=(3, 12)), rng.normal(size=3)
             A = J @ J.T + 0.01 * np.eye(3)
-            np.testing.assert_allclose(solve_spd(A, v), np.linalg.solve(A, v), rtol=1e-10, atol=1e-12)
+            x = cholesky_solve3(A[0, 0], A[1, 0], A[2, 0], A[1, 1], A[2, 1], A[2, 2], *v)
+            np.testing.assert_allclose(x, np.linalg.solve(A, v), rtol=1e-10, atol=1e-12)
             qd = np.zeros(12)
             add_damped_pinv(qd, J, v, 0.05)
             np.testing.assert_allclose(qd, damped_pinv_apply(J, v, 0.05), rtol=1e-10, atol=1e-12)
