@@ -128,6 +128,17 @@ def _scenario(args):
     return sc
 
 
+def pid_note(m: dict) -> str | None:
+    """One line for a run whose joint PIDs went unstable (`pid_unstable`), None otherwise."""
+    if not m.get("pid_unstable"):
+        return None
+    arms = [(s, t) for s, t in m["pid_unstable_from_s"].items() if t is not None]
+    which = " and ".join(f"the {s} arm's from {t:.2f} s" for s, t in arms)
+    bound = min(m["pid_step_bound_s"][s] for s, _ in arms)
+    return (f"UNSTABLE, {which}: at the poses reached they are stable only below a {bound * 1e3:.2f} ms step "
+            "(gains from the start pose), so the torques chattered at the effort limits; lower pid.bandwidth")
+
+
 def summary(m: dict, json_path: Path | None = None) -> str:
     """A run's metrics for people: a few aligned lines."""
     d, dmin = m["safety_distance_m"], m["min_distance_m"]
@@ -149,6 +160,8 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     lines.append(("iterations", f"{m['iterations']} ({simulated} s simulated in {m['wall_time_s']:.2f} s"
                   + (f", update {step['median']:.0f} µs median" if step else "")
                   + (f", planning {m['planning_time_s']:.2f} s" if m.get("planning_time_s") is not None else "") + ")"))
+    if pid_note(m):
+        lines.append(("joint PIDs", pid_note(m)))
     if json_path:
         lines.append(("metrics", str(json_path)))
     width = max(len(k) for k, _ in lines)
@@ -280,6 +293,9 @@ def run_compare(args) -> int:
             shown.update(1)
     print(f"scenario {name}: goal error and reached are left/right; distances in m, wall time in s")
     print(markdown_table(rows))
+    for m in rows:
+        if pid_note(m):
+            print(f"note: {m['method']}: joint PIDs {pid_note(m)}")
     if args.json:
         _write_json(args.json, {"scenario": name, "runs": rows})
     for f in [*plot_compare(traces, args.plots or Path("out"), name), *replays]:
@@ -327,6 +343,12 @@ def run_bench_cli(args) -> int:
         print(f"{len(failed)} runs failed (the table's errors column), first: {r['family']} {r['index']} "
               f"{r['method']}: {r['error']}", file=sys.stderr)
     print(bench.markdown(result))
+    unstable = [r for r in result["tasks"] if r.get("pid_unstable")]
+    if unstable:
+        print(f"note: the joint PIDs went unstable in {len(unstable)} of {len(result['tasks'])} runs (the torques "
+              "chattered at the effort limits; gains from the start pose): "
+              + ", ".join(f"{r['method']} {r['family']} {r['index']}" for r in unstable[:12])
+              + (", …" if len(unstable) > 12 else ""))
     if args.json:
         _write_json(args.json, result)
         print(f"wrote {args.json}")

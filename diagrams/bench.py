@@ -165,6 +165,7 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "qp_failure_steps": metrics["qp_failure_steps"], "controller_step_us": metrics["controller_step_us"],
             "planning_time_s": metrics.get("planning_time_s"),
             "backend": metrics.get("backend"),
+            "pid_unstable": metrics["pid_unstable"],
             "goal_error_m": metrics["goal_error_m"]}
 
 
@@ -289,6 +290,7 @@ def summarize(records: list[dict], methods) -> dict:
                 "one_reached_rate": sum(r["one_reached"] for r in rs) / n,
                 "settled_rate": sum(r["settled"] for r in rs) / n,
                 "deadlock_rate": sum(r["deadlock"] for r in rs) / n,
+                "pid_unstable_rate": sum(r.get("pid_unstable", False) for r in rs) / n,
                 "min_distance_m": _dist(r["min_distance_m"] for r in rs),
                 "time_to_goal_s": _dist(r["time_to_goal_s"] for r in rs),
                 "path_length_m": _dist(r["path_length_m"] for r in rs),

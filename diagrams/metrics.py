@@ -28,6 +28,23 @@ def _law_summary(sim) -> dict:
     return summary(sim.simulator.get_context())
 
 
+def pid_stability(sim, t: np.ndarray, q_samples: np.ndarray) -> dict:
+    """Per arm, the least stable plant step of its joint PIDs over the run's logged configurations
+    (`station.pid_step_bounds`) and the first time it fell to the plant's step or below (None: never):
+    from there on the discrete PID loop diverges and its torques chatter between the effort limits."""
+    from diagrams.station import pid_step_bounds
+    station, pid, h = sim.station, sim.scenario.pid, sim.scenario.time_step
+    bounds = pid_step_bounds(station.plant, station.arms, station.pid_inertia, pid.bandwidth, pid.damping_ratio,
+                             q_samples)
+    bound, unstable_from = {}, {}
+    for name, b in bounds.items():
+        bad = np.flatnonzero(b <= h)
+        bound[name] = _round(b.min(), 7)
+        unstable_from[name] = float(t[bad[0]]) if bad.size else None
+    return {"pid_step_bound_s": bound, "pid_unstable_from_s": unstable_from,
+            "pid_unstable": any(v is not None for v in unstable_from.values())}
+
+
 def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     """The `--json` record of a run (keys documented in the README)."""
     sc, station = sim.scenario, sim.station
@@ -91,4 +108,5 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         **_law_summary(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),
+        **pid_stability(sim, t, x[:nq]),
     }

@@ -147,6 +147,7 @@ class DualArmStation:
     query_output: object
     desired_state_input: object
     loggers: dict
+    pid_inertia: np.ndarray = None  # (nv,) the apparent inertias the PIDs' gains were made from (start pose)
 
 
 def pid_time_step_bound(M, m, w: float, z: float) -> float:
@@ -160,11 +161,36 @@ def pid_time_step_bound(M, m, w: float, z: float) -> float:
         ζλωh < 1   and   λω²h² + 4ζλωh < 4,
     i.e. h < min(1/(ζλω), 2(√(ζ²λ² + λ) − ζλ)/(λω)).
     The binding mode is the largest λ."""
-    lam = float(np.max(np.linalg.eigvals(np.linalg.solve(M, np.diag(m))).real))
-    if not (w > 0 and lam > 0):
-        return math.inf
-    return min(1.0 / (z * lam * w) if z > 0 else math.inf,
-               2.0 * (math.sqrt(z * z * lam * lam + lam) - z * lam) / (lam * w))
+    return float(_step_bound(_largest_mode(np.asarray(M)[None], m)[0], w, z))
+
+
+def _largest_mode(M, m) -> np.ndarray:
+    """The largest eigenvalue λ of M⁻¹ diag(m) for each mass matrix of the stack M (N, n, n)."""
+    return np.linalg.eigvals(np.linalg.solve(M, np.broadcast_to(np.diag(m), M.shape))).real.max(axis=1)
+
+
+def _step_bound(lam: np.ndarray, w: float, z: float) -> np.ndarray:
+    """`pid_time_step_bound`'s h for modes λ (inf where ω or λ is not positive)."""
+    lam = np.asarray(lam, dtype=float)
+    out = np.full(lam.shape, math.inf)
+    ok = (lam > 0) & (w > 0)
+    lk = lam[ok]
+    damping = 1.0 / (z * lk * w) if z > 0 else np.full(lk.shape, math.inf)
+    out[ok] = np.minimum(damping, 2.0 * (np.sqrt(z * z * lk * lk + lk) - z * lk) / (lk * w))
+    return out
+
+
+def pid_step_bounds(plant, arms, inertia, w: float, z: float, q_samples: np.ndarray) -> dict:
+    """`pid_time_step_bound` of each arm's PIDs (apparent inertias `inertia`, (nv,)) at every column
+    of q_samples (nq × N), by arm name: the PIDs' gains are fixed, the mass matrix is not, so a step
+    that is stable at the start pose can be unstable where the arm goes. (N,) seconds each."""
+    ctx = plant.CreateDefaultContext()
+    M = np.empty((q_samples.shape[1], plant.num_velocities(), plant.num_velocities()))
+    for k in range(q_samples.shape[1]):
+        plant.SetPositions(ctx, q_samples[:, k])
+        M[k] = plant.CalcMassMatrix(ctx)
+    return {arm.name: _step_bound(_largest_mode(M[:, arm.v_indices][:, :, arm.v_indices], inertia[arm.v_indices]), w, z)
+            for arm in arms}
 
 
 def check_pid_stability(M, M_diag, arms, scenario: Scenario) -> None:
@@ -231,7 +257,7 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     return DualArmStation(builder=builder, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
                           state_output=plant.get_state_output_port(),
                           query_output=scene_graph.get_query_output_port(),
-                          desired_state_input=desired.get_input_port(), loggers=loggers)
+                          desired_state_input=desired.get_input_port(), loggers=loggers, pid_inertia=M_diag)
 
 
 def make_plant(scenario: Scenario, time_step: float = 0.0):

@@ -15,7 +15,7 @@ from diagrams.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 METRICS = {"n", "collision_rate", "safety_violation_rate", "reach_rate", "one_reached_rate", "settled_rate",
-           "deadlock_rate", "min_distance_m",
+           "deadlock_rate", "pid_unstable_rate", "min_distance_m",
            "time_to_goal_s", "path_length_m", "chatter", "qp_failure_steps", "controller_step_us"}
 
 

@@ -98,6 +98,10 @@ class TestCli(unittest.TestCase):
         self.assertIn("10 (1.0 s simulated in 0.10 s)", run_sim.summary(m))
         m.update(sim_time_s=0.05)
         self.assertIn("10 (0.05 s simulated in 0.10 s)", run_sim.summary(m))  # a short run is not rounded up
+        self.assertNotIn("joint PIDs", run_sim.summary(m))
+        m.update(pid_unstable=True, pid_unstable_from_s={"left": None, "right": 1.27},
+                 pid_step_bound_s={"left": 0.0039, "right": 0.00066})
+        self.assertRegex(run_sim.summary(m), r"joint PIDs +UNSTABLE, the right arm's from 1\.27 s: .* 0\.66 ms step")
 
     def test_bad_input_is_one_line_and_exit_2(self):
         import tempfile
