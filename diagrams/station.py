@@ -147,7 +147,7 @@ class DualArmStation:
     query_output: object
     desired_state_input: object
     loggers: dict
-    pid_inertia: np.ndarray = None  # (nv,) the apparent inertias the PIDs' gains were made from (start pose)
+    pid_inertia: np.ndarray  # (nv,) the apparent inertias the PIDs' gains were made from (start pose)
 
 
 def pid_time_step_bound(M, m, w: float, z: float) -> float:
