@@ -160,8 +160,9 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     lines.append(("iterations", f"{m['iterations']} ({simulated} s simulated in {m['wall_time_s']:.2f} s"
                   + (f", update {step['median']:.0f} µs median" if step else "")
                   + (f", planning {m['planning_time_s']:.2f} s" if m.get("planning_time_s") is not None else "") + ")"))
-    if pid_note(m):
-        lines.append(("joint PIDs", pid_note(m)))
+    note = pid_note(m)
+    if note:
+        lines.append(("joint PIDs", note))
     if json_path:
         lines.append(("metrics", str(json_path)))
     width = max(len(k) for k, _ in lines)
@@ -293,9 +294,9 @@ def run_compare(args) -> int:
             shown.update(1)
     print(f"scenario {name}: goal error and reached are left/right; distances in m, wall time in s")
     print(markdown_table(rows))
-    for m in rows:
-        if pid_note(m):
-            print(f"note: {m['method']}: joint PIDs {pid_note(m)}")
+    for m, note in ((m, pid_note(m)) for m in rows):
+        if note:
+            print(f"note: {m['method']}: joint PIDs {note}")
     if args.json:
         _write_json(args.json, {"scenario": name, "runs": rows})
     for f in [*plot_compare(traces, args.plots or Path("out"), name), *replays]:
