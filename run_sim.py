@@ -136,7 +136,7 @@ def pid_note(m: dict) -> str | None:
     which = " and ".join(f"the {s} arm's from {t:.2f} s" for s, t in arms)
     bound = min(m["pid_step_bound_s"][s] for s, _ in arms)
     return (f"UNSTABLE, {which}: at the poses reached they are stable only below a {bound * 1e3:.2f} ms step "
-            "(gains from the start pose), so the torques chattered at the effort limits; lower pid.bandwidth")
+            "(gains checked at 400 sampled poses only), so the torques chattered at the effort limits; lower pid.bandwidth")
 
 
 def summary(m: dict, json_path: Path | None = None) -> str:
@@ -347,7 +347,7 @@ def run_bench_cli(args) -> int:
     unstable = [r for r in result["tasks"] if r.get("pid_unstable")]
     if unstable:
         print(f"note: the joint PIDs went unstable in {len(unstable)} of {len(result['tasks'])} runs (the torques "
-              "chattered at the effort limits; gains from the start pose): "
+              "chattered at the effort limits; gains checked at 400 sampled poses only): "
               + ", ".join(f"{r['method']} {r['family']} {r['index']}" for r in unstable[:12])
               + (", …" if len(unstable) > 12 else ""))
     if args.json:

@@ -41,7 +41,8 @@ def pid_stability(sim, t: np.ndarray, q_samples: np.ndarray) -> dict:
         bad = np.flatnonzero(b <= h)
         bound[name] = _round(b.min(), 7)
         unstable_from[name] = float(t[bad[0]]) if bad.size else None
-    return {"pid_step_bound_s": bound, "pid_unstable_from_s": unstable_from,
+    return {"pid_gain_scale": {k: _round(c, 4) for k, c in station.pid_gain_scale.items()},
+            "pid_step_bound_s": bound, "pid_unstable_from_s": unstable_from,
             "pid_unstable": any(v is not None for v in unstable_from.values())}
 
 

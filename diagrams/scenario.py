@@ -30,7 +30,9 @@ class SimulationError(RuntimeError):
 @dataclass
 class PidParams:
     """Joint PID gains from the mass matrix M at the start pose: k_p = m_i ω², k_d = 2 ζ ω m_i, with
-    m_i = 1/(M⁻¹)_ii the joint's apparent inertia when the other joints are free.
+    m_i = c · 1/(M⁻¹)_ii, the joint's apparent inertia when the other joints are free, scaled per arm
+    by the largest c ≤ 1 that keeps the discrete loop stable with margin at every sampled pose of the
+    arm (`station.pid_inertia_stable_everywhere`; each run's JSON says c as `pid_gain_scale`).
 
     Args:
         bandwidth: ω [rad/s].

@@ -147,7 +147,8 @@ class DualArmStation:
     query_output: object
     desired_state_input: object
     loggers: dict
-    pid_inertia: np.ndarray  # (nv,) the apparent inertias the PIDs' gains were made from (start pose)
+    pid_inertia: np.ndarray  # (nv,) the inertias the PIDs' gains were made from (`pid_inertia_stable_everywhere`)
+    pid_gain_scale: dict  # by arm name: the factor on the start pose's apparent inertias (≤ 1)
 
 
 def pid_time_step_bound(M, m, w: float, z: float) -> float:
@@ -180,17 +181,58 @@ def _step_bound(lam: np.ndarray, w: float, z: float) -> np.ndarray:
     return out
 
 
-def pid_step_bounds(plant, arms, inertia, w: float, z: float, q_samples: np.ndarray) -> dict:
-    """`pid_time_step_bound` of each arm's PIDs (apparent inertias `inertia`, (nv,)) at every column
-    of q_samples (nq × N), by arm name: the PIDs' gains are fixed, the mass matrix is not, so a step
-    that is stable at the start pose can be unstable where the arm goes. (N,) seconds each."""
+def _mass_matrices(plant, q_samples: np.ndarray) -> np.ndarray:
+    """The plant's mass matrix at every column of q_samples (nq × N): (N, nv, nv)."""
     ctx = plant.CreateDefaultContext()
     M = np.empty((q_samples.shape[1], plant.num_velocities(), plant.num_velocities()))
     for k in range(q_samples.shape[1]):
         plant.SetPositions(ctx, q_samples[:, k])
         M[k] = plant.CalcMassMatrix(ctx)
-    return {arm.name: _step_bound(_largest_mode(M[:, arm.v_indices][:, :, arm.v_indices], inertia[arm.v_indices]), w, z)
-            for arm in arms}
+    return M
+
+
+def _arm_modes(M, arms, inertia) -> dict:
+    """`_largest_mode` of each arm's block of the stack M with the arm's inertias, by arm name."""
+    return {arm.name: _largest_mode(M[:, arm.v_indices][:, :, arm.v_indices], inertia[arm.v_indices]) for arm in arms}
+
+
+def pid_step_bounds(plant, arms, inertia, w: float, z: float, q_samples: np.ndarray) -> dict:
+    """`pid_time_step_bound` of each arm's PIDs (apparent inertias `inertia`, (nv,)) at every column
+    of q_samples (nq × N), by arm name: the PIDs' gains are fixed, the mass matrix is not, so a step
+    that is stable at one pose can be unstable at another. (N,) seconds each."""
+    return {name: _step_bound(lam, w, z) for name, lam in _arm_modes(_mass_matrices(plant, q_samples), arms, inertia).items()}
+
+
+PID_STEP_MARGIN = 1.25  # the worst sampled pose's bound is at least this many plant steps
+PID_POSE_SAMPLES = 400  # random poses per build (fixed seed), each arm's joints uniform within its limits ∩ [-π, π]
+
+
+def pid_inertia_stable_everywhere(plant, arms, inertia, q0, w: float, z: float, h: float):
+    """The inertias to make the PIDs' gains from, so that a plant step h is stable at every pose an arm
+    can reach, not only at the start pose: each arm's start-pose apparent inertias `inertia` scaled by
+    c ≤ 1, the largest with `pid_time_step_bound` ≥ PID_STEP_MARGIN · h at q0 and at PID_POSE_SAMPLES
+    random poses. Returns (inertia (nv,), {arm name: c}).
+
+    The scale is exact, not searched: M⁻¹ diag(c m) = c M⁻¹ diag(m), so every mode λ scales by c, and
+    `pid_time_step_bound`'s two conditions at H = PID_STEP_MARGIN · h hold iff
+        λ ≤ λ* = min(1/(ζωH), 4/(ωH (ωH + 4ζ))).
+    With gains c·m, each arm's closed-loop bandwidth at its worst pose is √c · ω at most."""
+    rng = np.random.default_rng(0)
+    lo = np.maximum(np.concatenate([a.q_lower for a in arms]), -np.pi)
+    hi = np.minimum(np.concatenate([a.q_upper for a in arms]), np.pi)
+    idx = np.concatenate([a.q_indices for a in arms])
+    Q = np.repeat(np.asarray(q0, dtype=float)[:, None], PID_POSE_SAMPLES + 1, axis=1)
+    Q[idx, 1:] = rng.uniform(lo, hi, size=(PID_POSE_SAMPLES, len(idx))).T
+    H = PID_STEP_MARGIN * h
+    lam_star = 4.0 / (w * H * (w * H + 4.0 * z))
+    if z > 0:
+        lam_star = min(lam_star, 1.0 / (z * w * H))
+    modes = _arm_modes(_mass_matrices(plant, Q), arms, np.asarray(inertia, dtype=float))
+    scaled, scales = np.array(inertia, dtype=float), {}
+    for arm in arms:
+        scales[arm.name] = min(1.0, lam_star / float(modes[arm.name].max()))
+        scaled[arm.v_indices] *= scales[arm.name]
+    return scaled, scales
 
 
 def check_pid_stability(M, M_diag, arms, scenario: Scenario) -> None:
@@ -222,12 +264,15 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     M = plant.CalcMassMatrix(ctx)
     M_diag = 1.0 / np.diag(np.linalg.inv(M))
     check_pid_stability(M, M_diag, arms, scenario)
+    w, z, kir = scenario.pid.bandwidth, scenario.pid.damping_ratio, scenario.pid.ki_ratio
+    # The start pose's inertias give gains that can need a step under 1 ms at poses a run reaches
+    # later (0.66 ms at the worst pose found, where the loop diverged into effort-limit chatter).
+    M_diag, gain_scale = pid_inertia_stable_everywhere(plant, arms, M_diag, q0, w, z, scenario.time_step)
 
     desired = builder.AddNamedSystem("desired_state", PassThrough(nq + nv))
     gravity = builder.AddNamedSystem(
         "gravity_feedforward", InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
     builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
-    w, z, kir = scenario.pid.bandwidth, scenario.pid.damping_ratio, scenario.pid.ki_ratio
     for arm in arms:
         m = M_diag[arm.v_indices]
         kp = m * w * w
@@ -257,7 +302,8 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     return DualArmStation(builder=builder, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
                           state_output=plant.get_state_output_port(),
                           query_output=scene_graph.get_query_output_port(),
-                          desired_state_input=desired.get_input_port(), loggers=loggers, pid_inertia=M_diag)
+                          desired_state_input=desired.get_input_port(), loggers=loggers, pid_inertia=M_diag,
+                          pid_gain_scale=gain_scale)
 
 
 def make_plant(scenario: Scenario, time_step: float = 0.0):

@@ -48,33 +48,53 @@ class TestStation(unittest.TestCase):
         q = sim.logs()["state"].data()[:12, -1]
         np.testing.assert_allclose(q, target, atol=2e-3)
 
-    def test_a_pose_where_the_start_pose_gains_are_unstable_is_reported(self):
-        """The PIDs' gains come from the start pose's inertias; at the right arm's pose below (reached by
-        vp_apf_plus on an out-of-benchmark task) the same gains need a plant step under 0.7 ms, and at
-        1 ms the arm, told to hold that pose, vibrates at the effort limits. The run says so
-        (`pid_unstable`); the same start held in place is stable and at rest."""
+    def test_gains_are_stable_at_a_pose_where_the_start_pose_gains_were_not(self):
+        """With gains from the start pose's inertias alone, the right arm's pose below (reached by
+        vp_apf_plus on an out-of-benchmark task) needs a plant step under 0.7 ms, and at 1 ms the arm,
+        told to hold it, vibrated at the effort limits. The station scales those inertias
+        (`pid_inertia_stable_everywhere`): the step is stable there and the arm comes to rest on it."""
+        from diagrams.station import pid_step_bounds
         q0_right = [2.017, 1.327, 1.613, -0.2, 2.004, 1.924]
-        for target, unstable in (([2.575, -0.053, 0.19, 0.024, 0.215, 0.718], True), (None, False)):
-            sim = build_simulation(Scenario(method="hold", duration=1.0, q0_right=q0_right))
-            q = sim.station.q0.copy()
-            if target is not None:
-                q[6:] = target
-            source = sim.diagram.GetSubsystemByName("hold")
-            ctx = source.GetMyMutableContextFromRoot(sim.simulator.get_mutable_context())
-            source.get_mutable_source_value(ctx).set_value(np.r_[q, np.zeros(12)])
-            m = sim.run()
-            v = np.abs(sim.logs()["state"].data()[18:, -20:]).max()  # the right arm's speeds, last 0.1 s
-            self.assertEqual(m["pid_unstable"], unstable)
-            self.assertIsNone(m["pid_unstable_from_s"]["left"])
-            self.assertGreater(m["pid_step_bound_s"]["left"], 2e-3)
-            if unstable:
-                self.assertLess(m["pid_step_bound_s"]["right"], sim.scenario.time_step)
-                self.assertGreater(m["pid_unstable_from_s"]["right"], 0.0)
-                self.assertGreater(v, 0.5)  # holding a fixed pose at 0.5 rad/s and more: the PID loop diverged
-                self.assertAlmostEqual(m["max_joint_torque_nm"], 300.0, delta=1e-6)  # at the effort limit
-            else:
-                self.assertGreater(m["pid_step_bound_s"]["right"], 4e-3)
-                self.assertLess(v, 1e-3)
+        sim = build_simulation(Scenario(method="hold", duration=2.0, q0_right=q0_right))
+        st = sim.station
+        q = st.q0.copy()
+        q[6:] = [2.575, -0.053, 0.19, 0.024, 0.215, 0.718]
+        start_pose = st.pid_inertia.copy()
+        for a in st.arms:
+            start_pose[a.v_indices] /= st.pid_gain_scale[a.name]
+        self.assertLess(pid_step_bounds(st.plant, st.arms, start_pose, 60.0, 2.0, q[:, None])["right"][0], 0.7e-3)
+        self.assertLess(st.pid_gain_scale["right"], 0.9)
+        self.assertGreater(st.pid_gain_scale["right"], 0.3)
+        source = sim.diagram.GetSubsystemByName("hold")
+        ctx = source.GetMyMutableContextFromRoot(sim.simulator.get_mutable_context())
+        source.get_mutable_source_value(ctx).set_value(np.r_[q, np.zeros(12)])
+        m = sim.run()
+        x = sim.logs()["state"].data()
+        self.assertFalse(m["pid_unstable"])
+        self.assertGreater(m["pid_step_bound_s"]["right"], sim.scenario.time_step)
+        self.assertEqual(m["pid_gain_scale"], {k: round(c, 4) for k, c in st.pid_gain_scale.items()})
+        self.assertLess(np.abs(x[18:, -20:]).max(), 1e-3)  # at rest in the last 0.1 s
+        np.testing.assert_allclose(x[6:12, -1], q[6:], atol=1e-4)
+        self.assertLess(np.abs(sim.logs()["torque"].data()[6:, -100:]).max(), 200.0)  # off the effort limits
+
+    def test_gain_scale_is_the_largest_with_the_margin_at_the_sampled_poses(self):
+        """c is exact: at c the worst of the sampled poses has PID_STEP_MARGIN steps; c ≤ 1."""
+        from diagrams.station import PID_STEP_MARGIN, pid_inertia_stable_everywhere, pid_step_bounds
+        st = build_simulation(Scenario(method="hold", duration=0.01)).station
+        ctx = st.plant.CreateDefaultContext()
+        st.plant.SetPositions(ctx, st.q0)
+        start_pose = 1.0 / np.diag(np.linalg.inv(st.plant.CalcMassMatrix(ctx)))
+        for h in (1e-3, 2e-3):
+            inertia, scale = pid_inertia_stable_everywhere(st.plant, st.arms, start_pose, st.q0, 60.0, 2.0, h)
+            rng = np.random.default_rng(0)  # the function's own samples, regenerated
+            lo = np.maximum(np.concatenate([a.q_lower for a in st.arms]), -np.pi)
+            hi = np.minimum(np.concatenate([a.q_upper for a in st.arms]), np.pi)
+            from diagrams.station import PID_POSE_SAMPLES
+            Q = np.c_[st.q0, rng.uniform(lo, hi, size=(PID_POSE_SAMPLES, 12)).T]
+            for name, b in pid_step_bounds(st.plant, st.arms, inertia, 60.0, 2.0, Q).items():
+                with self.subTest(h=h, arm=name):
+                    self.assertLessEqual(scale[name], 1.0)
+                    self.assertAlmostEqual(b.min(), PID_STEP_MARGIN * h, delta=1e-9 * h)
 
     def test_pid_step_bounds_match_the_single_bound(self):
         from diagrams.station import pid_step_bounds, pid_time_step_bound
