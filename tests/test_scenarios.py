@@ -69,14 +69,16 @@ class TestScenarios(unittest.TestCase):
         self.assertLess(np.abs(traj[0] - traj[1]).max(), 1e-9)
 
     def test_desired_state_respects_joint_limits(self):
-        for method in ("vp_apf", "t_apf", "diffik_qp"):
+        # Our laws clip to the limits exactly; Drake's QP holds its velocity bound as a constraint of an
+        # OSQP solve, met to the solver's tolerance (3.6e-4 rad/s over a 2 rad/s bound seen on `paper`).
+        for method, v_tol in (("vp_apf", 1e-9), ("t_apf", 1e-9), ("diffik_qp", 1e-3)):
             with self.subTest(method):
                 sim, _ = run("paper", method, duration=3.0)
                 des = sim.logs()["desired"].data()
                 for arm in sim.station.arms:
                     v = des[12 + arm.v_indices]
                     q = des[arm.q_indices]
-                    self.assertTrue(np.all(np.abs(v) <= arm.v_limit[:, None] + 1e-9))
+                    self.assertTrue(np.all(np.abs(v) <= arm.v_limit[:, None] + v_tol), np.abs(v).max())
                     self.assertTrue(np.all(q >= arm.q_lower[:, None] - 1e-12) and np.all(q <= arm.q_upper[:, None] + 1e-12))
 
 

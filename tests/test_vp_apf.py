@@ -290,7 +290,10 @@ class TestClosedLoop(unittest.TestCase):
             spec = DualArmSpec(arm=paper_arm(d2=0.25, d4=0.35, d6=0.22, tool=0.12, capsule_radius=0.04),
                                shoulder_offset=0.35)
             write_package(Path(d), spec, package="other_dual_arm")
-            sc = Scenario(description="other", robot=str(Path(d) / "dual_arm.dmd.yaml"), duration=6.0,
+            # 8 s: from the stretched (singular) zero pose the first motion, and with it the path, is
+            # sensitive to the PIDs' gains (both goals at 4.4 s with the start pose's, 6.2 s with the
+            # gains scaled to be stable at every sampled pose).
+            sc = Scenario(description="other", robot=str(Path(d) / "dual_arm.dmd.yaml"), duration=8.0,
                           goal_left=[0.5, 0.35, -0.3], goal_right=[0.5, -0.35, -0.3], safety_distance=0.1)
             m = build_simulation(sc).run()
         self.assertFalse(m["collided"])
