@@ -104,7 +104,8 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "controller_step_us": step_us,
         "planning_time_s": (_round(sum(sim.controller.planning_times_s), 4)
                             if hasattr(sim.controller, "planning_times_s") else None),
-        "qp_failure_steps": getattr(sim.controller, "qp_failure_steps", None),
+        "qp_failure_steps": (sim.controller.qp_failure_steps(sim.controller.GetMyContextFromRoot(
+            sim.simulator.get_context())) if hasattr(sim.controller, "qp_failure_steps") else None),
         "backend": getattr(sim.controller, "backend", None),
         **_law_summary(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),

@@ -15,8 +15,9 @@ class DiffIkIntegrator(LeafSystem):
     is evaluated (this is where the QP is solved: once per period, never per integrator stage) and
     q_des ← clip(q_des + v Δt, limits).
 
-    Drake's system outputs zero velocity when its QP fails; such steps are counted in
-    `qp_failure_steps` (an exactly zero command from a successful solve does not occur in practice).
+    Drake's system outputs zero velocity when its QP fails; such steps are counted in a second
+    discrete state, read with `qp_failure_steps(context)` (an exactly zero command from a successful
+    solve does not occur in practice).
     """
 
     def __init__(self, q0, q_lower, q_upper, control_period: float):
@@ -28,15 +29,19 @@ class DiffIkIntegrator(LeafSystem):
         self._v_port = self.DeclareVectorInputPort("commanded_velocity", n)
         self._index = self.DeclareDiscreteState(BasicVector(np.r_[np.asarray(q0, dtype=float), np.zeros(n)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
+        self._failures = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("desired_state", self._index)
-        self.step_times_us: list[float] = []
-        self.qp_failure_steps = 0
+        self.step_times_us: list[float] = []  # a side channel for `perf`: nothing reads it during a run
+
+    def qp_failure_steps(self, context) -> int:
+        """Updates so far (in this system's `context`) at which Drake's QP failed."""
+        return int(context.get_discrete_state(self._failures).get_value()[0])
 
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
         v = self._v_port.Eval(context)
         if not np.any(v):
-            self.qp_failure_steps += 1
+            discrete_state.get_mutable_vector(self._failures).get_mutable_value()[0] += 1.0
         desired = discrete_state.get_mutable_vector(self._index).get_mutable_value()
         q_des = desired[:self._nq]
         q_new = np.clip(q_des + v * self._dt, self._q_lower, self._q_upper)
