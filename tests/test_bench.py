@@ -200,30 +200,24 @@ class TestBenchLosesNothing(unittest.TestCase):
                 "--json", str(json_path), *extra]
 
     def _interrupted(self, json_path, sig, workers):
-        """Start the bench, wait for two finished tasks in its tasks file, send `sig`. Twice, on a
-        loaded machine (CI beside a benchmark), the bench ran to its end after SIGINT and exited 0 with
-        its JSON written; not reproduced in 6 tries beside the same load, cause not found (README, Not
-        done). Such an attempt interrupted nothing and is made again, up to three times: a bench
-        that never acts on SIGINT still fails."""
+        """Start the bench, wait for two finished tasks in its tasks file, send `sig`. The bench gets
+        SIGINT's default disposition, as a terminal gives it: a test run started in the background
+        by a non-interactive shell (`cmd &`, nohup) inherits SIGINT ignored, Python then installs no
+        KeyboardInterrupt handler, and the bench would rightly run to its end."""
         import signal
         import time
         tasks = bench.tasks_file_for(json_path)
-        total = 9  # --n 3, three families
-        for _attempt in range(3):
-            for f in (tasks, json_path):
-                f.unlink(missing_ok=True)
-            p = subprocess.Popen(self._bench(json_path, workers=workers), cwd=ROOT, stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE, text=True)
-            deadline = time.monotonic() + 300
-            while time.monotonic() < deadline and p.poll() is None:
-                if tasks.exists() and len(tasks.read_text().splitlines()) >= 3:  # header + two tasks
-                    break
-                time.sleep(0.05)
-            self.assertIsNone(p.poll(), "the bench ended before it could be interrupted")
-            p.send_signal(sig)
-            out, err = p.communicate(timeout=120)
-            if not (p.returncode == 0 and len(tasks.read_text().splitlines()) - 1 == total):
+        p = subprocess.Popen(self._bench(json_path, workers=workers), cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and p.poll() is None:
+            if tasks.exists() and len(tasks.read_text().splitlines()) >= 3:  # header + two tasks
                 break
+            time.sleep(0.05)
+        self.assertIsNone(p.poll(), "the bench ended before it could be interrupted")
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=120)
         if sig == signal.SIGINT:
             self.assertEqual(p.returncode, 130, err[-2000:])
             self.assertNotIn("Traceback", err)
