@@ -132,11 +132,12 @@ def pid_note(m: dict) -> str | None:
     """One line for a run whose joint PIDs went unstable (`pid_unstable`), None otherwise."""
     if not m.get("pid_unstable"):
         return None
+    from diagrams.station import PID_POSE_SAMPLES
     arms = [(s, t) for s, t in m["pid_unstable_from_s"].items() if t is not None]
     which = " and ".join(f"the {s} arm's from {t:.2f} s" for s, t in arms)
     bound = min(m["pid_step_bound_s"][s] for s, _ in arms)
     return (f"UNSTABLE, {which}: at the poses reached they are stable only below a {bound * 1e3:.2f} ms step "
-            "(gains checked at 400 sampled poses only), so the torques chattered at the effort limits; lower pid.bandwidth")
+            f"(gains checked at {PID_POSE_SAMPLES} sampled poses only), so the torques chattered at the effort limits; lower pid.bandwidth")
 
 
 def summary(m: dict, json_path: Path | None = None) -> str:
@@ -346,8 +347,9 @@ def run_bench_cli(args) -> int:
     print(bench.markdown(result))
     unstable = [r for r in result["tasks"] if r.get("pid_unstable")]
     if unstable:
+        from diagrams.station import PID_POSE_SAMPLES
         print(f"note: the joint PIDs went unstable in {len(unstable)} of {len(result['tasks'])} runs (the torques "
-              "chattered at the effort limits; gains checked at 400 sampled poses only): "
+              f"chattered at the effort limits; gains checked at {PID_POSE_SAMPLES} sampled poses only): "
               + ", ".join(f"{r['method']} {r['family']} {r['index']}" for r in unstable[:12])
               + (", …" if len(unstable) > 12 else ""))
     if args.json:

@@ -207,6 +207,18 @@ PID_STEP_MARGIN = 1.25  # the worst sampled pose's bound is at least this many p
 PID_POSE_SAMPLES = 400  # random poses per build (fixed seed), each arm's joints uniform within its limits ∩ [-π, π]
 
 
+def pid_pose_samples(arms, q0) -> np.ndarray:
+    """The poses `pid_inertia_stable_everywhere` checks (nq × (1 + PID_POSE_SAMPLES)): q0, then each
+    arm's joints uniform within its limits ∩ [-π, π] (fixed seed: the same for every build)."""
+    rng = np.random.default_rng(0)
+    lo = np.maximum(np.concatenate([a.q_lower for a in arms]), -np.pi)
+    hi = np.minimum(np.concatenate([a.q_upper for a in arms]), np.pi)
+    idx = np.concatenate([a.q_indices for a in arms])
+    Q = np.repeat(np.asarray(q0, dtype=float)[:, None], PID_POSE_SAMPLES + 1, axis=1)
+    Q[idx, 1:] = rng.uniform(lo, hi, size=(PID_POSE_SAMPLES, len(idx))).T
+    return Q
+
+
 def pid_inertia_stable_everywhere(plant, arms, inertia, q0, w: float, z: float, h: float):
     """The inertias to make the PIDs' gains from, so that a plant step h is stable at every pose an arm
     can reach, not only at the start pose: each arm's start-pose apparent inertias `inertia` scaled by
@@ -217,12 +229,7 @@ def pid_inertia_stable_everywhere(plant, arms, inertia, q0, w: float, z: float, 
     `pid_time_step_bound`'s two conditions at H = PID_STEP_MARGIN · h hold iff
         λ ≤ λ* = min(1/(ζωH), 4/(ωH (ωH + 4ζ))).
     With gains c·m, each arm's closed-loop bandwidth at its worst pose is √c · ω at most."""
-    rng = np.random.default_rng(0)
-    lo = np.maximum(np.concatenate([a.q_lower for a in arms]), -np.pi)
-    hi = np.minimum(np.concatenate([a.q_upper for a in arms]), np.pi)
-    idx = np.concatenate([a.q_indices for a in arms])
-    Q = np.repeat(np.asarray(q0, dtype=float)[:, None], PID_POSE_SAMPLES + 1, axis=1)
-    Q[idx, 1:] = rng.uniform(lo, hi, size=(PID_POSE_SAMPLES, len(idx))).T
+    Q = pid_pose_samples(arms, q0)
     H = PID_STEP_MARGIN * h
     lam_star = 4.0 / (w * H * (w * H + 4.0 * z))
     if z > 0:

@@ -79,18 +79,15 @@ class TestStation(unittest.TestCase):
 
     def test_gain_scale_is_the_largest_with_the_margin_at_the_sampled_poses(self):
         """c is exact: at c the worst of the sampled poses has PID_STEP_MARGIN steps; c ≤ 1."""
-        from diagrams.station import PID_STEP_MARGIN, pid_inertia_stable_everywhere, pid_step_bounds
+        from diagrams.station import PID_STEP_MARGIN, pid_inertia_stable_everywhere, pid_pose_samples, pid_step_bounds
         st = build_simulation(Scenario(method="hold", duration=0.01)).station
         ctx = st.plant.CreateDefaultContext()
         st.plant.SetPositions(ctx, st.q0)
         start_pose = 1.0 / np.diag(np.linalg.inv(st.plant.CalcMassMatrix(ctx)))
         for h in (1e-3, 2e-3):
             inertia, scale = pid_inertia_stable_everywhere(st.plant, st.arms, start_pose, st.q0, 60.0, 2.0, h)
-            rng = np.random.default_rng(0)  # the function's own samples, regenerated
-            lo = np.maximum(np.concatenate([a.q_lower for a in st.arms]), -np.pi)
-            hi = np.minimum(np.concatenate([a.q_upper for a in st.arms]), np.pi)
-            from diagrams.station import PID_POSE_SAMPLES
-            Q = np.c_[st.q0, rng.uniform(lo, hi, size=(PID_POSE_SAMPLES, 12)).T]
+            Q = pid_pose_samples(st.arms, st.q0)
+            self.assertEqual(Q.shape, (12, 401))
             for name, b in pid_step_bounds(st.plant, st.arms, inertia, 60.0, 2.0, Q).items():
                 with self.subTest(h=h, arm=name):
                     self.assertLessEqual(scale[name], 1.0)
