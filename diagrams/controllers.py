@@ -37,6 +37,9 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     if law.HasOutputPort("plan_status"):
         station.loggers["plan_status"] = LogVectorOutput(law.GetOutputPort("plan_status"), builder,
                                                          scenario.control_period)
+    if law.HasOutputPort("update_time_us"):
+        station.loggers["update_time"] = LogVectorOutput(law.GetOutputPort("update_time_us"), builder,
+                                                         scenario.control_period)
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
     return law
 

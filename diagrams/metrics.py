@@ -20,8 +20,23 @@ def _round(x, nd=6):
     return None if x is None else float(round(float(x), nd))
 
 
+def update_times_us(logs: dict):
+    """The controller's wall time inside each of its updates [µs], from its logged state (the APF
+    laws' `update_time_us` telemetry column, the other controllers' `update_time_us` port); None
+    for a method without updates (`hold`). A sample logged before the first update (0) is dropped."""
+    if "telemetry" in logs:
+        from systems.apf_common import TELEMETRY
+        a = logs["telemetry"].data()[TELEMETRY.index("update_time_us")]
+    elif "update_time" in logs:
+        a = logs["update_time"].data()[0]
+    else:
+        return None
+    return a[a > 0.0]
+
+
 def _law_summary(sim) -> dict:
-    """`yielded` (the arm that yielded, or None), and for vp_apf_plus its replans and plan kind."""
+    """`yielded` (the arm that yielded, or None), and for vp_apf_plus its replans, plan kind and
+    planning time."""
     summary = getattr(sim.controller, "summary", None)
     if summary is None:
         return {"yielded": None}
@@ -76,11 +91,10 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         from systems.apf_common import TELEMETRY
         fallbacks["law"] = int(logs["telemetry"].data()[TELEMETRY.index("distance_fallback")].sum())
     tau = logs["torque"].data()
-    steps = getattr(sim.controller, "step_times_us", None)
     step_us = None
-    if steps:
-        a = np.asarray(steps)
-        step_us = {"median": _round(np.median(a), 2), "p99": _round(np.percentile(a, 99), 2)}
+    steps = update_times_us(logs)
+    if steps is not None and len(steps):
+        step_us = {"median": _round(np.median(steps), 2), "p99": _round(np.percentile(steps, 99), 2)}
     min_d = float(d.min())
     return {
         "scenario": sc.description or "custom",
@@ -102,8 +116,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "time_to_goal_s": time_to_goal,
         "iterations": iterations,
         "controller_step_us": step_us,
-        "planning_time_s": (_round(sum(sim.controller.planning_times_s), 4)
-                            if hasattr(sim.controller, "planning_times_s") else None),
+        "planning_time_s": None,  # vp_apf_plus's, from its plan_status (`_law_summary`)
         "qp_failure_steps": (sim.controller.qp_failure_steps(sim.controller.GetMyContextFromRoot(
             sim.simulator.get_context())) if hasattr(sim.controller, "qp_failure_steps") else None),
         "backend": getattr(sim.controller, "backend", None),

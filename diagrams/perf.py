@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 from diagrams.scenario import load_scenario
+from systems import kernels
 from systems.vp_apf import VpApfController
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "vp_apf_plus", "diffik_qp")
@@ -60,6 +61,7 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
 def _build_floor(sc, times, desired):
     """vp_apf's diagram with `_PortsOnly` in the law's place (see the module docstring)."""
     from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
     from diagrams.simulation import assemble
     from diagrams.station import add_dual_arm_station
     builder = DiagramBuilder()
@@ -71,6 +73,7 @@ def _build_floor(sc, times, desired):
     builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
     builder.Connect(station.query_output, law.GetInputPort("query_object"))
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
+    station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder, sc.control_period)
     return assemble(builder, station, sc, law)
 
 
@@ -87,10 +90,10 @@ class _PortsOnly(VpApfController):
         t0 = time.perf_counter()
         self._state_port.Eval(context)
         self._goals_now(context)
-        discrete_state.get_mutable_value(self._telemetry_index)
+        tel = discrete_state.get_mutable_value(self._telemetry_index)
         k = min(int(round(context.get_time() / self._dt)) + 1, len(self._recorded) - 1)
         discrete_state.get_mutable_value(self._desired_index)[:] = self._recorded[k]
-        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+        tel[kernels.TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
 
 
 def _stats(xs) -> dict:

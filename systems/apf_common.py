@@ -18,6 +18,11 @@ every left-right pair within d + p1 with its witnesses and normal) comes from on
 `backend: auto` (the default) takes the compiled one where the robot allows it; `backend` says which
 ran. Either way the run's reported distances are SceneGraph's (the station's clearance monitor).
 Subclasses give the law: `_law` (a kernel) and its `_params`, and `_finish` (Algorithm 1).
+
+The update's own wall time (from reading the ports to the command, µs) is the telemetry's last
+column, `update_time_us`: the run's per-step cost lives in the Context like everything else the law
+writes (nothing is kept on the system during a run). It is the one column that differs between two
+runs of the same seed.
 """
 
 from __future__ import annotations
@@ -34,14 +39,15 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from systems import kernels
 from systems.serial_chain import NotRepresentable, check_against_scene_graph, read_serial_chains
 
-# Telemetry layout (one row of the logged `telemetry` port).
+# Telemetry layout (one row of the logged `telemetry` port; update_time_us: see module docstring).
 TELEMETRY = (["distance", "clearance"]
              + [f"p_{s}_m_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_att_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_rep_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs",
-                "distance_fallback"])
+                "distance_fallback", "update_time_us"])
 assert len(TELEMETRY) == kernels.TELEMETRY_SIZE and TELEMETRY.index("distance_fallback") == kernels.TEL_FALLBACK
+assert TELEMETRY.index("update_time_us") == kernels.TEL_UPDATE_TIME
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = (kernels.MODE_FREE, kernels.MODE_REPULSING,
                                                            kernels.MODE_DISTURBED, kernels.MODE_REACHED)
 MODE_COLUMNS = (TELEMETRY.index("mode_left"), TELEMETRY.index("mode_right"))
@@ -121,7 +127,6 @@ class ApfLawBase(LeafSystem):
         self._chains = None
         self._fallback_chains = None  # the SceneGraph path's stand-in where SceneGraph's query throws
         self._bind_geometry(inspector)
-        self.step_times_us: list[float] = []  # a side channel for `perf`: nothing reads it during a run
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
@@ -234,7 +239,7 @@ class ApfLawBase(LeafSystem):
         if not commanded:
             self._finish(context, qd, tel)
             kernels.command_with(desired, qd, self._limits)
-        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+        tel[kernels.TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
 
     # -- the SceneGraph path -------------------------------------------------------------------------
     def _geometry_scene_graph(self, query, q):

@@ -17,7 +17,8 @@ class DiffIkIntegrator(LeafSystem):
 
     Drake's system outputs zero velocity when its QP fails; such steps are counted in a second
     discrete state, read with `qp_failure_steps(context)` (an exactly zero command from a successful
-    solve does not occur in practice).
+    solve does not occur in practice). `update_time_us` is each update's own wall time (a state read
+    too: nothing is kept on the system).
     """
 
     def __init__(self, q0, q_lower, q_upper, control_period: float):
@@ -30,8 +31,9 @@ class DiffIkIntegrator(LeafSystem):
         self._index = self.DeclareDiscreteState(BasicVector(np.r_[np.asarray(q0, dtype=float), np.zeros(n)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
         self._failures = self.DeclareDiscreteState(1)
+        self._time_index = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("desired_state", self._index)
-        self.step_times_us: list[float] = []  # a side channel for `perf`: nothing reads it during a run
+        self.DeclareStateOutputPort("update_time_us", self._time_index)
 
     def qp_failure_steps(self, context) -> int:
         """Updates so far (in this system's `context`) at which Drake's QP failed."""
@@ -47,4 +49,4 @@ class DiffIkIntegrator(LeafSystem):
         q_new = np.clip(q_des + v * self._dt, self._q_lower, self._q_upper)
         desired[self._nq:] = (q_new - q_des) / self._dt
         desired[:self._nq] = q_new
-        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+        discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6

@@ -30,9 +30,10 @@ from numba import njit
 jit = njit(cache=True)
 
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
-TELEMETRY_SIZE = 26  # the columns of apf_common.TELEMETRY; these two are read back here:
+TELEMETRY_SIZE = 27  # the columns of apf_common.TELEMETRY; these two are read back here:
 TEL_MODE, TEL_GOAL_ERROR = 20, 22  # mode_left (then _right), goal_error_left (then _right)
 TEL_FALLBACK = 25  # distance_fallback: written by ApfLawBase's SceneGraph path, never by the kernels
+TEL_UPDATE_TIME = 26  # update_time_us: written by the LeafSystem's update (a wall-clock timing), never here
 
 
 # -- small vector helpers ---------------------------------------------------------------------------

@@ -17,8 +17,9 @@ from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _nor
                              vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
-S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED = range(9)
-MEMORY = 9
+# PLANNING_TIME (the wall time of the plans so far, s) is written by the planning events, never here.
+S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME = range(10)
+MEMORY = 10
 
 
 @jit

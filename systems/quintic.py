@@ -12,7 +12,8 @@ class QuinticTrajectory(LeafSystem):
     """q(t) = q0 + (qf − q0)(10 s³ − 15 s⁴ + 6 s⁵), s = t/T clipped to [0, 1]: zero velocity and
     acceleration at both ends (the fifth-order polynomial the paper plans with). No avoidance.
 
-    Output `desired_state` ([q; v], a state read) is updated in a periodic discrete event.
+    Output `desired_state` ([q; v], a state read) is updated in a periodic discrete event;
+    `update_time_us` is that update's own wall time (a state read too: nothing is kept on the system).
     """
 
     def __init__(self, q0, qf, move_time: float, control_period: float):
@@ -20,11 +21,12 @@ class QuinticTrajectory(LeafSystem):
         self._q0 = np.asarray(q0, dtype=float)
         self._dq = np.asarray(qf, dtype=float) - self._q0
         self._T = float(move_time)
-        self.step_times_us: list[float] = []
         n = len(self._q0)
         self._index = self.DeclareDiscreteState(BasicVector(np.r_[self._q0, np.zeros(n)]))
+        self._time_index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=control_period, offset_sec=0.0, update=self._update)
         self.DeclareStateOutputPort("desired_state", self._index)
+        self.DeclareStateOutputPort("update_time_us", self._time_index)
 
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
@@ -32,4 +34,4 @@ class QuinticTrajectory(LeafSystem):
         pos = 10 * s**3 - 15 * s**4 + 6 * s**5
         vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / self._T
         discrete_state.get_mutable_vector(self._index).SetFromVector(np.r_[self._q0 + pos * self._dq, vel * self._dq])
-        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+        discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6

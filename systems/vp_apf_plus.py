@@ -51,8 +51,10 @@ from pydrake.systems.framework import BasicVector
 
 from systems import kernels_plus
 from systems.apf_common import MODE_COLUMNS, MODE_DISTURBED
+from systems.kernels import TEL_UPDATE_TIME
 from systems.apf_params import VpApfPlusParams
-from systems.kernels_plus import CLOSE, FLAG, MEMORY, REPLANS, SPEED, TIMER, YIELD_T0, YIELDED, YIELDING, S  # noqa: F401
+from systems.kernels_plus import (CLOSE, FLAG, MEMORY, PLANNING_TIME, REPLANS, SPEED, TIMER, YIELD_T0,  # noqa: F401
+                                  YIELDED, YIELDING, S)
 from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
@@ -122,7 +124,6 @@ class VpApfPlusController(VpApfController):
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
                                                     update=self._supervise)
         self.DeclareStateOutputPort("plan_status", self._mem_index)
-        self.planning_times_s: list[float] = []  # a side channel (each plan's wall time): nothing reads it in a run
 
     # -- plans (in events, never per step) --------------------------------------------------------
     def _ee_positions(self, q) -> np.ndarray:
@@ -233,11 +234,11 @@ class VpApfPlusController(VpApfController):
         q = self._state_port.Eval(context)[:self._nq]
         t0 = time.perf_counter()
         plan = self._make_plan(q, self._goals_now(context), attempt=0)
-        self.planning_times_s.append(time.perf_counter() - t0)
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         mem = state.get_mutable_discrete_state(self._mem_index).get_mutable_value()
         mem[:] = 0.0
         mem[YIELDING] = mem[YIELDED] = plan.yielding
+        mem[PLANNING_TIME] = time.perf_counter() - t0
 
     def _supervise(self, context, state):
         """10 Hz: replan when the goals moved, when the watchdog fired, or when a yield is over."""
@@ -264,7 +265,7 @@ class VpApfPlusController(VpApfController):
         mem[REPLANS] += 1.0
         t0 = time.perf_counter()
         plan = self._make_plan(q, goals, attempt=int(mem[REPLANS]), yield_leader=leader)
-        self.planning_times_s.append(time.perf_counter() - t0)
+        mem[PLANNING_TIME] += time.perf_counter() - t0
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         mem[S] = mem[TIMER] = mem[FLAG] = 0.0
         mem[YIELDING] = plan.yielding
@@ -297,14 +298,14 @@ class VpApfPlusController(VpApfController):
             step(*args, u, tel, self._limits, True)
             for k in stalled:
                 tel[MODE_COLUMNS[k]] = MODE_DISTURBED
-        self.step_times_us.append((time.perf_counter() - t0) * 1e6)
+        tel[TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
 
     def summary(self, root_context) -> dict:
-        """What the run's JSON reports of this law: the arm that yielded (or None), the replans and
-        the kind of the last plan."""
+        """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
+        kind of the last plan and the plans' wall time (s)."""
         ctx = self.GetMyContextFromRoot(root_context)
         mem = ctx.get_discrete_state(self._mem_index).get_value()
         plan = ctx.get_abstract_state(self._plan_index).get_value()
         yielded = int(mem[YIELDED])
         return {"yielded": None if yielded < 0 else self._arms[yielded].name, "replans": int(mem[REPLANS]),
-                "plan": plan.kind}
+                "plan": plan.kind, "planning_time_s": round(float(mem[PLANNING_TIME]), 4)}

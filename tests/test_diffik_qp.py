@@ -18,8 +18,11 @@ class TestDiffIkQp(unittest.TestCase):
         self.assertGreater(m["min_distance_m"], sc.safety_distance - 0.01)
         self.assertIsInstance(m["qp_failure_steps"], int)
         self.assertIsNotNone(m["controller_step_us"])
-        # The QP is solved once per control period, in the glue's discrete update.
-        self.assertEqual(len(sim.controller.step_times_us), round(sc.duration / sc.control_period))
+        # The QP is solved once per control period, in the glue's discrete update, whose own wall time
+        # is a state of the glue (logged), not a list on it.
+        from diagrams.metrics import update_times_us
+        self.assertEqual(len(update_times_us(sim.logs())), round(sc.duration / sc.control_period))
+        self.assertFalse(hasattr(sim.controller, "step_times_us"))
 
     def test_qp_failures_are_counted_in_the_context(self):
         """From a start inside d (0.5 m apart, d = 0.55 m) Drake's QP is infeasible at every update:

@@ -220,8 +220,12 @@ class TestDisturbance(unittest.TestCase):
         (m, tel, status), (m2, tel2, status2) = runs
         disturbed = (tel[T["mode_left"]] == 2) | (tel[T["mode_right"]] == 2)
         self.assertGreater(disturbed.mean(), 0.9)
-        np.testing.assert_array_equal(tel, tel2)
-        np.testing.assert_array_equal(status, status2)
+        # Equal but for the two wall-clock timings the Context holds.
+        from systems.vp_apf_plus import PLANNING_TIME
+        np.testing.assert_array_equal(np.delete(tel, T["update_time_us"], 0), np.delete(tel2, T["update_time_us"], 0))
+        np.testing.assert_array_equal(np.delete(status, PLANNING_TIME, 0), np.delete(status2, PLANNING_TIME, 0))
+        self.assertTrue((status[PLANNING_TIME] > 0.0).all())  # the initialization event's plan, kept
+        self.assertEqual((tel[T["update_time_us"]] > 0.0).sum(), round(sc.duration / sc.control_period))
         self.assertEqual(m["min_distance_m"], m2["min_distance_m"])
         # Every update is "slow" (watchdog_speed huge): the watchdog's timer grows by one control period
         # per update, not two (the retry starts from the same memory).
