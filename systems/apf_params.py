@@ -160,8 +160,8 @@ class VpApfPlusParams(VpApfParams):
             speed, in one rotation sense shared by both arms (mirror images), chosen from the
             nominal relative motion when the pair comes into range and held while it stays (Becker
             et al. 2021); 0 switches it off.
-        watchdog: detect a deadlock (both arms slower than `watchdog_speed`, not at their targets,
-            for `watchdog_time`) and resolve it: where the arms are closer than d + p1, the leader
+        watchdog: detect a deadlock (both arms slower than `watchdog_speed` and one of them not at
+            its target, for `watchdog_time`) and resolve it: where the arms are closer than d + p1, the leader
             keeps its goal, the follower yields (goes to the goal posture nearest its goal that keeps
             d + plan_margin) for at most `yield_time`, then both replan to their own goals; elsewhere
             both replan at once.

@@ -168,6 +168,30 @@ def joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space,
 
 
 @jit
+def joint_velocity_within_limits(J_E, J_w, V_att, V_w, beta, posture, qd_ff, q_des, q_lower, q_upper, null_space,
+                                 arm_of_v, damping):
+    """`joint_velocity` with the joints at their limits that it pushes further taken out of every
+    Jacobian and term, and the rest re-solved (saturation in the null space, Flacco, De Luca & Khatib
+    2012), until no free joint is pushed into its limit (at most one solve per joint): else the
+    clamp at the limit eats the end-effector's motion, and a joint that only a re-solve pushes into
+    its limit would be clamped, freed and clamped again on alternate updates (a limit cycle)."""
+    nv = J_E.shape[2]
+    free = np.ones(nv)
+    qd = joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+    for _ in range(nv):
+        locked = False
+        for j in range(nv):
+            if free[j] > 0.0 and ((q_des[j] <= q_lower[j] + 1e-9 and qd[j] < 0.0)
+                                  or (q_des[j] >= q_upper[j] - 1e-9 and qd[j] > 0.0)):
+                free[j] = 0.0
+                locked = True
+        if not locked:
+            break
+        qd = joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+    return qd
+
+
+@jit
 def circulation_axis(n_hat, v_rel):
     """The rotation axis a = n̂ × t̂₀ of a pair's circulation, t̂₀ the part of the nominal relative
     motion (left minus right attraction) perpendicular to n̂; head-on, the world z axis's
@@ -253,18 +277,8 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
         beta[t] = 0.0 if on_ee[row_l[i]] else b
         beta[m + t] = 0.0 if on_ee[row_r[i]] else b
 
-    free = np.ones(nv)
-    qd = joint_velocity(J_E, J_w, v_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
-    # A joint at its limit that the command pushes further is taken out of every task and the rest
-    # re-solved (saturation in the null space, Flacco, De Luca & Khatib 2012): else the clamp at the
-    # limit eats the end-effector's motion and the arm stalls short of its goal.
-    locked = False
-    for j in range(nv):
-        if (q_des[j] <= q_lower[j] + 1e-9 and qd[j] < 0.0) or (q_des[j] >= q_upper[j] - 1e-9 and qd[j] > 0.0):
-            free[j] = 0.0
-            locked = True
-    if locked:
-        qd = joint_velocity(J_E, J_w, v_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+    qd = joint_velocity_within_limits(J_E, J_w, v_att, V_w, beta, posture, qd_ff, q_des, q_lower, q_upper,
+                                      null_space, arm_of_v, damping)
 
     # The watchdog (on the undisturbed command): both arms slow, away from their targets (on
     # conflicting goals only the leader's counts: the follower stops where d allows).

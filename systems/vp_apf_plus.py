@@ -22,9 +22,11 @@ For arm k with end-effector E, in every control period:
               Jᵀ(J Jᵀ)⁻¹, the SVD near a singularity), β = min(1, ρ/critical_clearance): task
               priority (Maciejewski & Klein 1985) away from d, Eq 22's full repulsion close to it;
               q̇_ff the path's velocity. A joint at its limit that q̇ pushes further is taken out of
-              every Jacobian and term and q̇ re-solved (saturation in the null space, Flacco et al.
-              2012); q̇_limits pushes joints out of limit_band, never past the reference posture.
-  watchdog    both arms commanded slower than watchdog_speed, not at their targets, for
+              every Jacobian and term and q̇ re-solved, until no free joint is pushed into its limit
+              (saturation in the null space, Flacco et al. 2012); q̇_limits pushes joints out of
+              limit_band, never past the reference posture.
+  watchdog    both arms commanded slower than watchdog_speed, one of them (on conflicting goals:
+              the leader) not at its target, for
               watchdog_time: if they are closer than d + p1, the leader keeps its goal and the
               follower yields (the plan is remade to the posture nearest its goal that keeps
               d + plan_margin) for at most yield_time, then both replan to their own goals from where

@@ -8,7 +8,8 @@ import numpy as np
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
 from systems.apf_common import TELEMETRY, damped_pinv_apply
-from systems.kernels_plus import circulation_axis, null_space_projector, velocity_damper
+from systems.kernels_plus import (circulation_axis, joint_velocity, joint_velocity_within_limits, null_space_projector,
+                                  velocity_damper)
 from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING
 
 T = {name: i for i, name in enumerate(TELEMETRY)}
@@ -101,6 +102,39 @@ class TestNullSpace(unittest.TestCase):
                 self.assertLess(np.abs(J_E[k, 3:] @ posture).max(), 1e-9)
             # ... and it still moves the elbow along the repulsion.
             self.assertGreater((J_m @ qd) @ v, 0.0)
+
+
+class TestJointLimits(unittest.TestCase):
+    def test_no_free_joint_is_pushed_into_its_limit(self):
+        # Random arms (both end-effector tasks, the goal posture term, no witnesses), each with three
+        # joints on a limit: the command must push none of them further in (a locked joint commands 0).
+        # One lock-and-resolve pass, as before 2026-12-17, leaves such a joint in some of these cases
+        # (then clamped by the command, freed, and clamped again: the limit cycle the iteration removes).
+        rng = np.random.default_rng(7)
+        nv, single_pass_pushed = 12, 0
+        arm_of_v = np.repeat(np.arange(2), 6)
+        lower, upper = np.full(nv, -2.9), np.full(nv, 2.9)
+        for trial in range(200):
+            J_E = np.zeros((2, 6, nv))
+            for k in range(2):
+                J_E[k, :, 6 * k:6 * k + 6] = rng.normal(size=(6, 6))
+            J_w, V_w, beta = np.zeros((0, 3, nv)), np.zeros((0, 3)), np.zeros(0)
+            v_att, posture, qd_ff = rng.normal(size=(2, 3)), rng.normal(size=nv), np.zeros(nv)
+            q_des = rng.uniform(-2.0, 2.0, nv)
+            for k in range(2):
+                at = 6 * k + rng.choice(6, 3, replace=False)
+                q_des[at] = np.where(rng.random(3) < 0.5, lower[at], upper[at])
+            pushed = lambda qd: ((q_des <= lower) & (qd < -1e-12)) | ((q_des >= upper) & (qd > 1e-12))
+            qd = joint_velocity_within_limits(J_E, J_w, v_att, V_w, beta, posture, qd_ff, q_des, lower, upper,
+                                              True, arm_of_v, 1e-3)
+            self.assertFalse(pushed(qd).any(), trial)
+            # The single pass, for comparison.
+            free = np.ones(nv)
+            qd1 = joint_velocity(J_E, J_w, v_att, V_w, beta, posture, qd_ff, free, True, arm_of_v, 1e-3)
+            free[pushed(qd1)] = 0.0
+            qd1 = joint_velocity(J_E, J_w, v_att, V_w, beta, posture, qd_ff, free, True, arm_of_v, 1e-3)
+            single_pass_pushed += bool(pushed(qd1).any())
+        self.assertGreater(single_pass_pushed, 0)  # the case the iteration is for occurs
 
 
 class TestWatchdog(unittest.TestCase):
