@@ -161,10 +161,10 @@ class VpApfPlusParams(VpApfParams):
             nominal relative motion when the pair comes into range and held while it stays (Becker
             et al. 2021); 0 switches it off.
         watchdog: detect a deadlock (both arms slower than `watchdog_speed` and one of them not at
-            its target, for `watchdog_time`) and resolve it: where the arms are closer than d + p1, the leader
-            keeps its goal, the follower yields (goes to the goal posture nearest its goal that keeps
-            d + plan_margin) for at most `yield_time`, then both replan to their own goals; elsewhere
-            both replan at once.
+            its target, for `watchdog_time`) and resolve it: where the arms are closer than d + p1,
+            the leader keeps its goal, the follower yields (goes to the goal posture nearest its goal
+            that keeps d + plan_margin) for at most `yield_time`, then both replan to their own
+            goals; elsewhere both replan at once.
         leader: auto (the arm nearer its goal), left or right: which arm keeps its goal when they
             conflict (at the start, for goals that cannot be held together) or deadlock.
         plan_margin: [m], clearance above d that the goal posture and the path keep.

@@ -26,11 +26,11 @@ For arm k with end-effector E, in every control period:
               (saturation in the null space, Flacco et al. 2012); q̇_limits pushes joints out of
               limit_band, never past the reference posture.
   watchdog    both arms commanded slower than watchdog_speed, one of them (on conflicting goals:
-              the leader) not at its target, for
-              watchdog_time: if they are closer than d + p1, the leader keeps its goal and the
-              follower yields (the plan is remade to the posture nearest its goal that keeps
-              d + plan_margin) for at most yield_time, then both replan to their own goals from where
-              they are; if they are not (an arm stuck in a bad posture), both replan at once.
+              the leader) not at its target, for watchdog_time: if they are closer than d + p1,
+              the leader keeps its goal and the follower yields (the plan is remade to the posture
+              nearest its goal that keeps d + plan_margin) for at most yield_time, then both replan
+              to their own goals from where they are; if they are not (an arm stuck in a bad
+              posture), both replan at once.
   Algorithm 1 VP-APF's random disturbance, as in `vp_apf`, once the path is done.
   damper      last, q̇ is projected so that no repelling pair closes faster than γ ρ (ḋ ≥ −γ ρ).
 
