@@ -24,3 +24,12 @@ class TestQuintic(unittest.TestCase):
         # Zero acceleration at the ends: the speed one step in is second order in dt.
         self.assertLess(np.abs(out[dt][3:]).max(), 30 * (dt / T) ** 2 * np.abs(qf).max() / T * 1.01)
         self.assertLess(np.abs(out[T - dt][3:]).max(), 30 * (dt / T) ** 2 * np.abs(qf).max() / T * 1.01)
+
+    def test_update_time_is_state(self):
+        # The update's own wall time is a second discrete state (its output port), not a list on the system.
+        sys_ = QuinticTrajectory(np.zeros(3), np.ones(3), 1.0, 0.005)
+        ctx = sys_.CreateDefaultContext()
+        self.assertEqual(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
+        ctx.SetDiscreteState(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
+        self.assertGreater(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
+        self.assertFalse(hasattr(sys_, "step_times_us"))
