@@ -23,7 +23,9 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         return None
     if scenario.method == "diffik_qp":
         from diagrams.diffik_qp import add_diffik_qp
-        return add_diffik_qp(builder, station, scenario)
+        glue = add_diffik_qp(builder, station, scenario)
+        log_controller_outputs(builder, station, glue, scenario.control_period)
+        return glue
     try:
         law = _make_law(station, scenario, goal_q)
     except ValueError as e:  # a robot the law cannot drive, or a backend it cannot use
@@ -32,16 +34,20 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     if law.HasInputPort("estimated_state"):
         builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
         builder.Connect(station.query_output, law.GetInputPort("query_object"))
-        station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder,
-                                                       scenario.control_period)
-    if law.HasOutputPort("plan_status"):
-        station.loggers["plan_status"] = LogVectorOutput(law.GetOutputPort("plan_status"), builder,
-                                                         scenario.control_period)
-    if law.HasOutputPort("update_time_us"):
-        station.loggers["update_time"] = LogVectorOutput(law.GetOutputPort("update_time_us"), builder,
-                                                         scenario.control_period)
+    log_controller_outputs(builder, station, law, scenario.control_period)
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
     return law
+
+
+# Controller output port -> the station's log of it (`Simulation.logs()` key).
+_LOGGED = {"telemetry": "telemetry", "plan_status": "plan_status", "update_time_us": "update_time"}
+
+
+def log_controller_outputs(builder, station: DualArmStation, system, period: float) -> None:
+    """Log every one of `system`'s outputs in `_LOGGED` that it has, every control period."""
+    for port, key in _LOGGED.items():
+        if system.HasOutputPort(port):
+            station.loggers[key] = LogVectorOutput(system.GetOutputPort(port), builder, period)
 
 
 def _make_law(station: DualArmStation, scenario: Scenario, goal_q):

@@ -14,7 +14,7 @@ from pydrake.multibody.inverse_kinematics import DifferentialInverseKinematicsSy
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.planning import DofMask, JointLimits, RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import BusValue
-from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput, MatrixGain
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, MatrixGain
 
 from diagrams.scenario import Scenario
 from diagrams.station import DualArmStation, load_dual_arm, selection
@@ -85,6 +85,4 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
     glue = builder.AddNamedSystem("diffik_qp", DiffIkIntegrator(station.q0, q_lower, q_upper, scenario.control_period))
     builder.Connect(dik.get_output_port_commanded_velocity(), glue.get_input_port())
     builder.Connect(glue.GetOutputPort("desired_state"), station.desired_state_input)
-    station.loggers["update_time"] = LogVectorOutput(glue.GetOutputPort("update_time_us"), builder,
-                                                     scenario.control_period)
     return glue

@@ -61,7 +61,7 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
 def _build_floor(sc, times, desired):
     """vp_apf's diagram with `_PortsOnly` in the law's place (see the module docstring)."""
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
+    from diagrams.controllers import log_controller_outputs
     from diagrams.simulation import assemble
     from diagrams.station import add_dual_arm_station
     builder = DiagramBuilder()
@@ -73,7 +73,7 @@ def _build_floor(sc, times, desired):
     builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
     builder.Connect(station.query_output, law.GetInputPort("query_object"))
     builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
-    station.loggers["telemetry"] = LogVectorOutput(law.GetOutputPort("telemetry"), builder, sc.control_period)
+    log_controller_outputs(builder, station, law, sc.control_period)
     return assemble(builder, station, sc, law)
 
 
