@@ -13,9 +13,14 @@ from systems.t_apf import TApfController
 from systems.vp_apf import VpApfController
 
 
-def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=None):
-    """Add the system of `scenario.method` and connect it; returns it (None for `hold`)."""
+def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=None, *, goals_input: bool = False):
+    """Add the system of `scenario.method` and connect it; returns it (None for `hold`).
+
+    goals_input: give a potential-field law a `goals` input port (left unconnected here: the caller
+    connects its moving goals); otherwise the laws hold the scenario's goals."""
     nv = station.plant.num_velocities()
+    if goals_input and scenario.method not in ("vp_apf", "t_apf", "vp_apf_plus"):
+        raise ScenarioError(f"method {scenario.method} has no goals input (only the potential-field laws do)")
     if scenario.method == "hold":
         # Desired state = initial state: plant, PIDs and gravity alone (the cost floor of a run).
         hold = builder.AddNamedSystem("hold", ConstantVectorSource(np.r_[station.q0, np.zeros(nv)]))
@@ -27,7 +32,7 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         log_controller_outputs(builder, station, glue, scenario.control_period)
         return glue
     try:
-        law = _make_law(station, scenario, goal_q)
+        law = _make_law(station, scenario, goal_q, goals_input)
     except ValueError as e:  # a robot the law cannot drive, or a backend it cannot use
         raise ScenarioError(str(e)) from None
     builder.AddNamedSystem(scenario.method, law)
@@ -50,7 +55,7 @@ def log_controller_outputs(builder, station: DualArmStation, system, period: flo
             station.loggers[key] = LogVectorOutput(system.GetOutputPort(port), builder, period)
 
 
-def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
+def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: bool = False):
     """The LeafSystem of an avoiding or trajectory method (the laws bind the station's geometry when built)."""
     goals = np.array([scenario.goal_left, scenario.goal_right])
     inspector = station.scene_graph.model_inspector()
@@ -62,7 +67,7 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
     elif scenario.method == "vp_apf":
         law = VpApfController(station.plant, station.arms, goals, scenario.safety_distance,
                               scenario.control_period, scenario.goal_tolerance, station.q0,
-                              scenario.vp_apf, seed=scenario.seed, inspector=inspector)
+                              scenario.vp_apf, seed=scenario.seed, inspector=inspector, goals_input=goals_input)
     elif scenario.method == "vp_apf_plus":
         from diagrams.diffik_qp import make_collision_checker
         from systems.dual_arm_planner import DualArmPlanner
@@ -74,10 +79,11 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q):
                                  joint_margin=P.limit_band, ik_iterations=P.ik_iterations)
         law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,
                                   scenario.control_period, scenario.goal_tolerance, station.q0, P,
-                                  seed=scenario.seed, planner=planner, inspector=inspector)
+                                  seed=scenario.seed, planner=planner, inspector=inspector, goals_input=goals_input)
     elif scenario.method == "t_apf":
         law = TApfController(station.plant, station.arms, goals, scenario.safety_distance,
-                             scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf, inspector=inspector)
+                             scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf, inspector=inspector,
+                             goals_input=goals_input)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
     return law

@@ -171,12 +171,13 @@ class Simulation:
         return {k: lg.FindLog(ctx) for k, lg in self.station.loggers.items()}
 
 
-def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True) -> Simulation:
-    """The whole diagram for `scenario.method`, with a simulator ready to run."""
+def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True, goals_input: bool = False) -> Simulation:
+    """The whole diagram for `scenario.method`, with a simulator ready to run (`goals_input`: the
+    law gets a `goals` input port, left unconnected for the caller to fix or connect)."""
     builder = DiagramBuilder()
     station = add_dual_arm_station(builder, scenario)
     goal_q = check_goals(station, scenario) if check_reach else None
-    controller = add_controller(builder, station, scenario, goal_q)
+    controller = add_controller(builder, station, scenario, goal_q, goals_input=goals_input)
     visualizer = None
     if meshcat is not None:
         from diagrams.replay import add_replay

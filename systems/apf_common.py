@@ -1,8 +1,11 @@
 """What the potential-field laws share: ports, state, the per-step geometry, limits and telemetry.
 
 `ApfLawBase` is a LeafSystem with
-  inputs:  `estimated_state` (the plant's [q; v]), `query_object` (SceneGraph), `goals` (optional, 6:
-           left then right end-effector goal in the world frame; the scenario's goals when unconnected);
+  inputs:  `estimated_state` (the plant's [q; v]), `query_object` (SceneGraph), and `goals` (6: left
+           then right end-effector goal in the world frame) only for a law built with
+           `goals_input=True` (then required; otherwise the goals are the constructor's, fixed, and
+           no port is read for them: as Drake's InverseDynamicsController declares its reference
+           acceleration input only when asked to);
   outputs: `desired_state` (the PIDs' [q; v], in the plant's order), `telemetry` (see TELEMETRY);
 and computes everything in one periodic discrete update (never in an output callback: STYLE.md).
 
@@ -88,10 +91,11 @@ class ApfLawBase(LeafSystem):
         backend: auto, compiled or scene_graph (module docstring).
         inspector: the SceneGraph's model inspector (`scene_graph.model_inspector()`), from which the
             geometry tables and the backend are built here, once (`_bind_geometry`).
+        goals_input: declare the `goals` input port (moving goals); without it the goals are `goals`.
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, backend: str = "auto", *, inspector):
+                 goal_tolerance, q0, backend: str = "auto", *, inspector, goals_input: bool = False):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -130,7 +134,7 @@ class ApfLawBase(LeafSystem):
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
-        self._goal_port = self.DeclareVectorInputPort("goals", 6)
+        self._goal_port = self.DeclareVectorInputPort("goals", 6) if goals_input else None
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv)]
         self._desired_index = self.DeclareDiscreteState(BasicVector(x0))
         self._telemetry_index = self.DeclareDiscreteState(len(TELEMETRY))
@@ -207,7 +211,7 @@ class ApfLawBase(LeafSystem):
 
     # -- the update -------------------------------------------------------------------------------
     def _goals_now(self, context) -> np.ndarray:
-        return self._goal_port.Eval(context).reshape(2, 3) if self._goal_port.HasValue(context) else self._goals
+        return self._goals if self._goal_port is None else self._goal_port.Eval(context).reshape(2, 3)
 
     def _geometry(self, context, q, tel):
         """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring), on the

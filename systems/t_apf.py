@@ -20,10 +20,10 @@ class TApfController(ApfLawBase):
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: TApfParams, *, inspector):
+                 params: TApfParams, *, inspector, goals_input: bool = False):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         backend=params.backend, inspector=inspector)
+                         backend=params.backend, inspector=inspector, goals_input=goals_input)
         self._law, self._compiled_law = kernels.t_apf_law, kernels.t_apf_compiled  # Eq 9–14, systems/kernels.py
         self._params = np.array([params.zeta, params.eta, params.p1, params.transpose_gain, params.clearance_floor,
                                  params.pair_band, self._d, self._tol])

@@ -97,10 +97,10 @@ class VpApfPlusController(VpApfController):
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: VpApfPlusParams, seed: int = 0, planner=None, *, inspector):
+                 params: VpApfPlusParams, seed: int = 0, planner=None, *, inspector, goals_input: bool = False):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, control_period, goal_tolerance, q0, params, seed=seed,
-                         inspector=inspector)
+                         inspector=inspector, goals_input=goals_input)
         # A witness is on the end-effector's link when every joint of its arm moves it (the link
         # the end-effector frame is welded to).
         mask = self._mask

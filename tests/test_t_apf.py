@@ -24,7 +24,7 @@ class TestTApf(unittest.TestCase):
     def test_same_ports_as_vp_apf(self):
         law = self.sim.controller
         self.assertEqual([law.get_input_port(i).get_name() for i in range(law.num_input_ports())],
-                         ["estimated_state", "query_object", "goals"])
+                         ["estimated_state", "query_object"])
         self.assertEqual([law.get_output_port(i).get_name() for i in range(law.num_output_ports())],
                          ["desired_state", "telemetry"])
 

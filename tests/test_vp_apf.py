@@ -19,14 +19,20 @@ T = {name: i for i, name in enumerate(TELEMETRY)}
 
 def step_at(sim, q, goals=None):
     """Run the law's discrete update once at plant positions q, in a context of its own (so that a
-    goals value fixed by one call is not seen by the next); returns (desired, telemetry)."""
+    goals value fixed by one call is not seen by the next); returns (desired, telemetry). Goals
+    need a law built with `goals_input=True`; without goals such a law's port is fixed to the
+    scenario's."""
     root = sim.diagram.CreateDefaultContext()
     plant = sim.station.plant
     plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q)
     law = sim.controller
     ctx = law.GetMyMutableContextFromRoot(root)
-    if goals is not None:
+    if law.HasInputPort("goals"):
+        if goals is None:
+            goals = [sim.scenario.goal_left, sim.scenario.goal_right]
         law.GetInputPort("goals").FixValue(ctx, np.asarray(goals, dtype=float).ravel())
+    elif goals is not None:
+        raise ValueError("this law has no goals port (build it with goals_input=True)")
     values = law.EvalUniquePeriodicDiscreteUpdate(ctx)
     return values.get_vector(0).CopyToVector(), values.get_vector(1).CopyToVector()
 
@@ -35,16 +41,32 @@ class TestVpApfSystem(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.sim = build_simulation(load_scenario("paper"))  # method vp_apf by default
+        cls.sim_goals = build_simulation(load_scenario("paper"), goals_input=True)  # a `goals` port
 
     def test_ports(self):
         law = self.sim.controller
         self.assertEqual(law.GetInputPort("estimated_state").size(), 24)
         self.assertTrue(law.HasInputPort("query_object"))
-        self.assertEqual(law.GetInputPort("goals").size(), 6)
+        self.assertFalse(law.HasInputPort("goals"))  # fixed goals: no port, nothing read per step
         self.assertEqual(law.GetOutputPort("desired_state").size(), 24)
         self.assertEqual(law.GetOutputPort("telemetry").size(), len(TELEMETRY))
-        self.assertEqual(law.num_input_ports(), 3)
+        self.assertEqual(law.num_input_ports(), 2)
         self.assertEqual(law.num_output_ports(), 2)
+        moving = self.sim_goals.controller
+        self.assertEqual(moving.GetInputPort("goals").size(), 6)
+        self.assertEqual(moving.num_input_ports(), 3)
+
+    def test_goals_port_is_required_when_declared(self):
+        sim = build_simulation(load_scenario("paper"), goals_input=True)
+        with self.assertRaisesRegex(RuntimeError, "goals"):
+            sim.run(0.01)
+
+    def test_goals_input_is_refused_by_methods_without_goals(self):
+        from diagrams.scenario import ScenarioError
+        sc = load_scenario("paper")
+        sc.method = "quintic"
+        with self.assertRaisesRegex(ScenarioError, "no goals input"):
+            build_simulation(sc, goals_input=True)
 
     def test_attraction_and_repulsion_match_eq_18_to_20_by_hand(self):
         # Zero pose: the closest pair is the two link-1 capsules, surfaces 0.5 m apart along y.
@@ -107,27 +129,27 @@ class TestVpApfSystem(unittest.TestCase):
             for goals in (None, [[0.0, -0.6, 0.0], [0.0, 0.6, 0.0]],  # goals on the other arm
                           [[0.0, 1.25, 0.0], [0.0, -1.25, 0.0]]):     # goals where the arms already are
                 with self.subTest(name, goals=goals):
-                    desired, tel = step_at(self.sim, q, goals)
+                    desired, tel = step_at(self.sim_goals, q, goals)
                     self.assertTrue(np.all(np.isfinite(desired)), desired)
                     self.assertTrue(np.all(np.isfinite(tel[2:])), tel)
 
     def test_one_system_two_contexts_each_its_own_goals(self):
-        """No run state on the object: the goals port fixed in one context, not in the other."""
-        law, plant = self.sim.controller, self.sim.station.plant
-        q = self.sim.station.q0
+        """No run state on the object: each context's goals port holds its own goals."""
+        law, plant = self.sim_goals.controller, self.sim_goals.station.plant
+        q = self.sim_goals.station.q0
         goals = np.array([[0.3, -0.3, -0.2], [0.5, 0.3, -0.2]])
         ctx = plant.CreateDefaultContext()
         plant.SetPositions(ctx, q)
-        p_E = np.array([a.ee_frame.CalcPoseInWorld(ctx).translation() for a in self.sim.station.arms])
-        default = np.array([self.sim.scenario.goal_left, self.sim.scenario.goal_right])
+        p_E = np.array([a.ee_frame.CalcPoseInWorld(ctx).translation() for a in self.sim_goals.station.arms])
+        default = np.array([self.sim_goals.scenario.goal_left, self.sim_goals.scenario.goal_right])
         for order in ((goals, None), (None, goals)):  # whichever is asked first
             for g in order:
-                _, tel = step_at(self.sim, q, g)
+                _, tel = step_at(self.sim_goals, q, g)
                 expected = np.linalg.norm((default if g is None else goals) - p_E, axis=1)
                 with self.subTest(fixed=g is not None):
                     np.testing.assert_allclose(tel[[T["goal_error_left"], T["goal_error_right"]]], expected,
                                                atol=1e-9)
-        self.assertEqual(law.GetInputPort("goals").HasValue(law.GetMyContextFromRoot(self.sim.simulator.get_context())),
+        self.assertEqual(law.GetInputPort("goals").HasValue(law.GetMyContextFromRoot(self.sim_goals.simulator.get_context())),
                          False)  # the simulator's own context was never touched
 
     def test_touching_shapes_with_nan_normal_give_finite_witnesses(self):
