@@ -225,11 +225,36 @@ def capsule_pairs(X_WB, cap_element, X_BG, radius, half_length, n_left, max_dist
 
 
 @jit
+def chain_tables(floats, ints):
+    """`SerialChains`' named arrays, as views of its two packed buffers (`SerialChains.arrays`, in
+    the order of its fields)."""
+    ne, nc, n_left, nv = ints[0], ints[1], ints[2], ints[3]
+    i = 4
+    parent, q_index, v_index = ints[i:i + ne], ints[i + ne:i + 2 * ne], ints[i + 2 * ne:i + 3 * ne]
+    i += 3 * ne
+    ancestors = ints[i:i + ne * ne].reshape((ne, ne))
+    i += ne * ne
+    ee_element = ints[i:i + 2]
+    cap_element, cap_row = ints[i + 2:i + 2 + nc], ints[i + 2 + nc:i + 2 + 2 * nc]
+    j = 0
+    X_PF = floats[j:j + 16 * ne].reshape((ne, 4, 4))
+    X_MC = floats[j + 16 * ne:j + 32 * ne].reshape((ne, 4, 4))
+    j += 32 * ne
+    axis = floats[j:j + 3 * ne].reshape((ne, 3))
+    p_BE = floats[j + 3 * ne:j + 3 * ne + 6].reshape((2, 3))
+    j += 3 * ne + 6
+    X_BG = floats[j:j + 16 * nc].reshape((nc, 4, 4))
+    radius, half_length = floats[j + 16 * nc:j + 17 * nc], floats[j + 17 * nc:j + 18 * nc]
+    return (parent, q_index, v_index, X_PF, X_MC, axis, ancestors, ee_element, p_BE, cap_element, cap_row, X_BG,
+            radius, half_length, n_left, nv)
+
+
+@jit
 def serial_chain_geometry(q, chain, max_distance):
     """The compiled path's geometry of one step (module docstring): p_E, J_E and the pairs within
     max_distance, with their geometry rows; `chain` is `SerialChains.arrays`."""
     (parent, q_index, v_index, X_PF, X_MC, axis, ancestors, ee_element, p_BE, cap_element, cap_row, X_BG, radius,
-     half_length, n_left, nv) = chain
+     half_length, n_left, nv) = chain_tables(chain[0], chain[1])
     ne = len(parent)
     X_WB, a_W, o_W = np.zeros((ne, 4, 4)), np.zeros((ne, 3)), np.zeros((ne, 3))
     chain_kinematics(q, parent, q_index, X_PF, X_MC, axis, X_WB, a_W, o_W)

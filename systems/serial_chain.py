@@ -17,7 +17,7 @@ collision body off the chain to the end-effector) raises `NotRepresentable` with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -53,12 +53,19 @@ class SerialChains:
     n_left: int
     nv: int
 
-    @property
-    def arrays(self) -> tuple:
-        """All of it as one tuple, the compiled kernels' `chain` argument."""
-        return (self.parent, self.q_index, self.v_index, self.X_PF, self.X_MC, self.axis, self.ancestors,
-                self.ee_element, self.p_BE, self.cap_element, self.cap_row, self.X_BG, self.radius,
-                self.half_length, self.n_left, self.nv)
+    arrays: tuple = field(init=False, repr=False)  # derived: the compiled kernels' `chain` argument
+
+    def __post_init__(self):
+        """`arrays`: all of it packed, once, in two flat buffers (floats, integers) that
+        `kernels.chain_tables` unpacks into these named arrays (views) inside compiled code: numba
+        unboxes each array argument of a call from Python (about 0.1 µs each), so two buffers
+        instead of fourteen arrays take that off every update."""
+        ne, nc = len(self.parent), len(self.cap_element)
+        ints = np.concatenate([[ne, nc, self.n_left, self.nv], self.parent, self.q_index, self.v_index,
+                               self.ancestors.ravel(), self.ee_element, self.cap_element, self.cap_row]).astype(np.int64)
+        floats = np.concatenate([a.ravel() for a in (self.X_PF, self.X_MC, self.axis, self.p_BE, self.X_BG,
+                                                     self.radius, self.half_length)]).astype(float)
+        object.__setattr__(self, "arrays", (floats, ints))
 
     def geometry(self, q, max_distance: float):
         """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of configuration q (kernels docstring)."""
