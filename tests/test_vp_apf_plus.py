@@ -174,6 +174,24 @@ class TestWatchdog(unittest.TestCase):
         self.assertEqual(state[YIELDING], -1)  # the yield ended and both arms replanned to their goals
         self.assertGreaterEqual(state[YIELDED], 0)
 
+    def test_moved_goals_replan(self):
+        """A law built with a goals port replans within one supervisory period when the goals move."""
+        sc = crossing(duration=1.0)
+        sim = build_simulation(sc, goals_input=True)
+        law = sim.controller
+        root = sim.simulator.get_mutable_context()
+        ctx = law.GetMyMutableContextFromRoot(root)
+        goals = np.array([sc.goal_left, sc.goal_right], dtype=float)
+        law.GetInputPort("goals").FixValue(ctx, goals.ravel())
+        sim.simulator.Initialize()
+        sim.simulator.AdvanceTo(0.25)
+        self.assertEqual(ctx.get_discrete_state(law._mem_index).get_value()[REPLANS], 0)
+        moved = goals + np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.0]])
+        law.GetInputPort("goals").FixValue(ctx, moved.ravel())
+        sim.simulator.AdvanceTo(0.36)
+        self.assertEqual(ctx.get_discrete_state(law._mem_index).get_value()[REPLANS], 1)
+        np.testing.assert_array_equal(ctx.get_abstract_state(law._plan_index).get_value().goals, moved)
+
 
 class TestSwitches(unittest.TestCase):
     def test_each_switch_changes_the_run(self):
