@@ -8,6 +8,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from diagrams.scenario import Scenario, ScenarioError
 from diagrams.station import DualArmStation
+from systems.apf_common import add_law_outputs
 from systems.quintic import QuinticTrajectory
 from systems.t_apf import TApfController
 from systems.vp_apf import VpApfController
@@ -29,7 +30,7 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     if scenario.method == "diffik_qp":
         from diagrams.diffik_qp import add_diffik_qp
         glue = add_diffik_qp(builder, station, scenario)
-        log_controller_outputs(builder, station, glue, scenario.control_period)
+        log_controller_outputs(builder, station, controller_outputs(builder, glue), scenario.control_period)
         return glue
     try:
         law = _make_law(station, scenario, goal_q, goals_input)
@@ -39,20 +40,30 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     if law.HasInputPort("estimated_state"):
         builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
         builder.Connect(station.query_output, law.GetInputPort("query_object"))
-    log_controller_outputs(builder, station, law, scenario.control_period)
-    builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
+    outputs = controller_outputs(builder, law)
+    log_controller_outputs(builder, station, outputs, scenario.control_period)
+    builder.Connect(outputs["desired_state"], station.desired_state_input)
     return law
+
+
+def controller_outputs(builder, system) -> dict:
+    """{name: OutputPort} of a controller: the potential-field laws' one state split into its named
+    parts (`add_law_outputs`), the other systems' own ports."""
+    if system.HasOutputPort("state") and hasattr(system, "output_sizes"):
+        return add_law_outputs(builder, system)
+    return {system.get_output_port(i).get_name(): system.get_output_port(i) for i in range(system.num_output_ports())}
 
 
 # Controller output port -> the station's log of it (`Simulation.logs()` key).
 _LOGGED = {"telemetry": "telemetry", "plan_status": "plan_status", "update_time_us": "update_time"}
 
 
-def log_controller_outputs(builder, station: DualArmStation, system, period: float) -> None:
-    """Log every one of `system`'s outputs in `_LOGGED` that it has, every control period."""
+def log_controller_outputs(builder, station: DualArmStation, outputs: dict, period: float) -> None:
+    """Log every one of the controller's `outputs` (`controller_outputs`) in `_LOGGED`, every control
+    period."""
     for port, key in _LOGGED.items():
-        if system.HasOutputPort(port):
-            station.loggers[key] = LogVectorOutput(system.GetOutputPort(port), builder, period)
+        if port in outputs:
+            station.loggers[key] = LogVectorOutput(outputs[port], builder, period)
 
 
 def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: bool = False):

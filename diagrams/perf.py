@@ -61,7 +61,7 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
 def _build_floor(sc, times, desired):
     """vp_apf's diagram with `_PortsOnly` in the law's place (see the module docstring)."""
     from pydrake.systems.framework import DiagramBuilder
-    from diagrams.controllers import log_controller_outputs
+    from diagrams.controllers import controller_outputs, log_controller_outputs
     from diagrams.simulation import assemble
     from diagrams.station import add_dual_arm_station
     builder = DiagramBuilder()
@@ -72,8 +72,9 @@ def _build_floor(sc, times, desired):
         sc.goal_tolerance, station.q0, sc.vp_apf, inspector=station.scene_graph.model_inspector()))
     builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
     builder.Connect(station.query_output, law.GetInputPort("query_object"))
-    builder.Connect(law.GetOutputPort("desired_state"), station.desired_state_input)
-    log_controller_outputs(builder, station, law, sc.control_period)
+    outputs = controller_outputs(builder, law)
+    builder.Connect(outputs["desired_state"], station.desired_state_input)
+    log_controller_outputs(builder, station, outputs, sc.control_period)
     return assemble(builder, station, sc, law)
 
 
@@ -90,9 +91,10 @@ class _PortsOnly(VpApfController):
         t0 = time.perf_counter()
         self._state_port.Eval(context)
         self._goals_now(context)
-        tel = discrete_state.get_mutable_value(self._telemetry_index)
+        x = discrete_state.get_mutable_value(self._state_index)
+        desired, tel = x[self._desired], x[self._telemetry]
         k = min(int(round(context.get_time() / self._dt)) + 1, len(self._recorded) - 1)
-        discrete_state.get_mutable_value(self._desired_index)[:] = self._recorded[k]
+        desired[:] = self._recorded[k]
         tel[kernels.TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
 
 

@@ -6,8 +6,13 @@
            `goals_input=True` (then required; otherwise the goals are the constructor's, fixed, and
            no port is read for them: as Drake's InverseDynamicsController declares its reference
            acceleration input only when asked to);
-  outputs: `desired_state` (the PIDs' [q; v], in the plant's order), `telemetry` (see TELEMETRY);
+  output:  `state`, the law's one discrete state [desired_state | telemetry (| plan_status)]:
+           `desired_state` the PIDs' [q; v] in the plant's order, `telemetry` (see TELEMETRY), and
+           vp_apf_plus's `plan_status`; `add_law_outputs` splits it into those three named ports with
+           Drake's (C++) Demultiplexer;
 and computes everything in one periodic discrete update (never in an output callback: STYLE.md).
+One state vector, not one per output: from Python every state access is a binding call, and in the
+closed loop (cold caches after the plant's step) each costs a few microseconds of the update.
 
 Per update, Python reads the estimated state, calls one compiled law (`systems.kernels`) on the
 step's geometry, and writes the discrete state. The geometry (end-effector positions and Jacobians,
@@ -92,10 +97,13 @@ class ApfLawBase(LeafSystem):
         inspector: the SceneGraph's model inspector (`scene_graph.model_inspector()`), from which the
             geometry tables and the backend are built here, once (`_bind_geometry`).
         goals_input: declare the `goals` input port (moving goals); without it the goals are `goals`.
+        memory: a subclass's own discrete entries after the telemetry, their initial values
+            (vp_apf_plus's plan_status).
     """
 
     def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, backend: str = "auto", *, inspector, goals_input: bool = False):
+                 goal_tolerance, q0, backend: str = "auto", *, inspector, goals_input: bool = False,
+                 memory=None):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -135,12 +143,19 @@ class ApfLawBase(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._goal_port = self.DeclareVectorInputPort("goals", 6) if goals_input else None
-        x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv)]
-        self._desired_index = self.DeclareDiscreteState(BasicVector(x0))
-        self._telemetry_index = self.DeclareDiscreteState(len(TELEMETRY))
+        # The one discrete state: [desired_state | telemetry | memory] (module docstring).
+        memory = np.zeros(0) if memory is None else np.asarray(memory, dtype=float)
+        n_desired = self._nq + self._nv
+        self.output_sizes = {"desired_state": n_desired, "telemetry": len(TELEMETRY)}
+        if len(memory):
+            self.output_sizes["plan_status"] = len(memory)
+        self._desired = slice(0, n_desired)
+        self._telemetry = slice(n_desired, n_desired + len(TELEMETRY))
+        self._memory = slice(n_desired + len(TELEMETRY), n_desired + len(TELEMETRY) + len(memory))
+        x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv), np.zeros(len(TELEMETRY)), memory]
+        self._state_index = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
-        self.DeclareStateOutputPort("desired_state", self._desired_index)
-        self.DeclareStateOutputPort("telemetry", self._telemetry_index)
+        self.DeclareStateOutputPort("state", self._state_index)
 
     # -- geometry tables and backend, built once ---------------------------------------------------
     def _bind_geometry(self, inspector) -> None:
@@ -233,8 +248,8 @@ class ApfLawBase(LeafSystem):
         t0 = time.perf_counter()
         q = self._state_port.Eval(context)[:self._nq]
         goals = self._goals_now(context)
-        tel = discrete_state.get_mutable_value(self._telemetry_index)
-        desired = discrete_state.get_mutable_value(self._desired_index)
+        x = discrete_state.get_mutable_value(self._state_index)
+        desired, tel = x[self._desired], x[self._telemetry]
         if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
             qd, commanded = self._compiled_law(q, goals, self._chain_arrays, self._bound, self._mask, self._params,
                                                tel, desired, self._limits)
@@ -298,3 +313,20 @@ class ApfLawBase(LeafSystem):
 
     def _finish(self, context, qd, tel) -> None:
         """Change q̇ in place after the law (Algorithm 1 for VP-APF); nothing by default."""
+
+
+def add_law_outputs(builder, law) -> dict:
+    """Add a Demultiplexer that splits `law`'s `state` into its named outputs (`desired_state`,
+    `telemetry`, and `plan_status` where the law has one); returns {name: OutputPort}. Drake's
+    Demultiplexer is C++: its outputs cost no Python call."""
+    from pydrake.systems.primitives import Demultiplexer
+    split = builder.AddNamedSystem(f"{law.get_name()}_outputs", Demultiplexer(list(law.output_sizes.values())))
+    builder.Connect(law.GetOutputPort("state"), split.get_input_port())
+    return {name: split.get_output_port(i) for i, name in enumerate(law.output_sizes)}
+
+
+def law_state(law, context) -> dict:
+    """{output name: a copy of its part of `law`'s state} in the law's own `context`."""
+    x = context.get_discrete_state(law._state_index).get_value()
+    return {name: x[sl].copy() for name, sl in (("desired_state", law._desired), ("telemetry", law._telemetry),
+                                                 ("plan_status", law._memory)) if name in law.output_sizes}

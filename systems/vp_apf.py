@@ -38,10 +38,10 @@ class VpApfController(ApfLawBase):
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: VpApfParams, seed: int = 0, *, inspector, goals_input: bool = False):
+                 params: VpApfParams, seed: int = 0, *, inspector, goals_input: bool = False, memory=None):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
-                         backend=params.backend, inspector=inspector, goals_input=goals_input)
+                         backend=params.backend, inspector=inspector, goals_input=goals_input, memory=memory)
         self._P = params
         self._seed = int(seed)
         self._law, self._compiled_law = kernels.vp_apf_law, kernels.vp_apf_compiled  # Eq 18–23, systems/kernels.py

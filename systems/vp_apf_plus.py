@@ -38,7 +38,7 @@ Conflicting goals (no posture holds both d + plan_margin apart) are planned as a
 start: the leader (`leader`: auto = the arm nearer its goal) reaches, the follower stops at the
 posture nearest its goal. Plans are made in an initialization event and in a 10 Hz supervisory
 unrestricted update, and live in the Context (abstract state), as do the progress s, the watchdog's
-timer and the circulation axes (discrete state). Ports as `ApfLawBase`, plus `plan_status`.
+timer and the circulation axes (discrete state: the `plan_status` part of `ApfLawBase`'s state).
 """
 
 from __future__ import annotations
@@ -49,7 +49,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector
 
 from systems import kernels_plus
 from systems.apf_common import MODE_COLUMNS, MODE_DISTURBED
@@ -99,8 +98,12 @@ class VpApfPlusController(VpApfController):
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
                  params: VpApfPlusParams, seed: int = 0, planner=None, *, inspector, goals_input: bool = False):
         params.validate()
+        n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
+                         for a in arms for b in a.body_indices)
+        memory = np.zeros(MEMORY + 3 * n_rows * n_rows)  # plan_status: the progress, the watchdog, the axes
+        memory[[YIELDING, YIELDED]] = -1.0
         super().__init__(plant, arms, goals, safety_distance, control_period, goal_tolerance, q0, params, seed=seed,
-                         inspector=inspector, goals_input=goals_input)
+                         inspector=inspector, goals_input=goals_input, memory=memory)
         # A witness is on the end-effector's link when every joint of its arm moves it (the link
         # the end-effector frame is welded to).
         mask = self._mask
@@ -110,22 +113,16 @@ class VpApfPlusController(VpApfController):
         self._planner = planner
         self._q0 = np.asarray(q0, dtype=float)
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
-        n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
-                         for a in arms for b in a.body_indices)
         P = params
         self._params = np.r_[self._params[:11], [  # VP-APF's Eq 18–23 parameters, then ours:
             P.posture_gain, P.track_error, P.path_acceleration, P.critical_clearance, P.limit_band, P.limit_gain,
             P.circulation, P.watchdog_speed, P.watchdog_time, P.stall_speed, P.disturbance_speed, self._dt,
             float(P.goal_posture), float(P.null_space), float(P.watchdog), P.damper_rate]]
         self._no_disturbance = np.zeros(self._nv)
-        memory = np.zeros(MEMORY + 3 * n_rows * n_rows)
-        memory[[YIELDING, YIELDED]] = -1.0
-        self._mem_index = self.DeclareDiscreteState(BasicVector(memory))
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self._direct_plan(self._q0, self._goals)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
                                                     update=self._supervise)
-        self.DeclareStateOutputPort("plan_status", self._mem_index)
 
     # -- plans (in events, never per step) --------------------------------------------------------
     def _ee_positions(self, q) -> np.ndarray:
@@ -237,7 +234,7 @@ class VpApfPlusController(VpApfController):
         t0 = time.perf_counter()
         plan = self._make_plan(q, self._goals_now(context), attempt=0)
         state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        mem = state.get_mutable_discrete_state(self._mem_index).get_mutable_value()
+        mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         mem[:] = 0.0
         mem[YIELDING] = mem[YIELDED] = plan.yielding
         mem[PLANNING_TIME] = time.perf_counter() - t0
@@ -246,7 +243,7 @@ class VpApfPlusController(VpApfController):
         """10 Hz: replan when the goals moved, when the watchdog fired, or when a yield is over."""
         P = self._P
         plan = context.get_abstract_state(self._plan_index).get_value()
-        mem = state.get_mutable_discrete_state(self._mem_index).get_mutable_value()
+        mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         goals = self._goals_now(context)
         q = self._state_port.Eval(context)[:self._nq]
         t = context.get_time()
@@ -280,13 +277,12 @@ class VpApfPlusController(VpApfController):
         t0 = time.perf_counter()
         q = self._state_port.Eval(context)[:self._nq]
         plan = context.get_abstract_state(self._plan_index).get_value()
-        desired = discrete_state.get_mutable_value(self._desired_index)
-        tel = discrete_state.get_mutable_value(self._telemetry_index)
+        x = discrete_state.get_mutable_value(self._state_index)
+        desired, tel, mem = x[self._desired], x[self._telemetry], x[self._memory]
         if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
             geometry, step = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
         else:
             geometry, step = self._geometry(context, q, tel), kernels_plus.vp_apf_plus_step
-        mem = discrete_state.get_mutable_value(self._mem_index)
         args = (q, desired, *geometry, self._mask, self._on_ee, *plan.arrays, mem, self._params)
         _, stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
         if not commanded:
@@ -296,7 +292,7 @@ class VpApfPlusController(VpApfController):
             u = np.zeros(self._nv)
             for k in stalled:
                 self._disturb(context, u, tel, k)
-            mem[:] = context.get_discrete_state(self._mem_index).get_value()
+            mem[:] = context.get_discrete_state(self._state_index).get_value()[self._memory]
             step(*args, u, tel, self._limits, True)
             for k in stalled:
                 tel[MODE_COLUMNS[k]] = MODE_DISTURBED
@@ -306,7 +302,7 @@ class VpApfPlusController(VpApfController):
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
         kind of the last plan and the plans' wall time (s)."""
         ctx = self.GetMyContextFromRoot(root_context)
-        mem = ctx.get_discrete_state(self._mem_index).get_value()
+        mem = ctx.get_discrete_state(self._state_index).get_value()[self._memory]
         plan = ctx.get_abstract_state(self._plan_index).get_value()
         yielded = int(mem[YIELDED])
         return {"yielded": None if yielded < 0 else self._arms[yielded].name, "replans": int(mem[REPLANS]),

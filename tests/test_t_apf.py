@@ -25,8 +25,8 @@ class TestTApf(unittest.TestCase):
         law = self.sim.controller
         self.assertEqual([law.get_input_port(i).get_name() for i in range(law.num_input_ports())],
                          ["estimated_state", "query_object"])
-        self.assertEqual([law.get_output_port(i).get_name() for i in range(law.num_output_ports())],
-                         ["desired_state", "telemetry"])
+        self.assertEqual([law.get_output_port(i).get_name() for i in range(law.num_output_ports())], ["state"])
+        self.assertEqual(list(law.output_sizes), ["desired_state", "telemetry"])
 
     def test_forces_and_transpose_mapping_by_hand(self):
         P = self.sc.t_apf

@@ -33,8 +33,8 @@ def step_at(sim, q, goals=None):
         law.GetInputPort("goals").FixValue(ctx, np.asarray(goals, dtype=float).ravel())
     elif goals is not None:
         raise ValueError("this law has no goals port (build it with goals_input=True)")
-    values = law.EvalUniquePeriodicDiscreteUpdate(ctx)
-    return values.get_vector(0).CopyToVector(), values.get_vector(1).CopyToVector()
+    x = law.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    return x[law._desired], x[law._telemetry]
 
 
 class TestVpApfSystem(unittest.TestCase):
@@ -48,10 +48,18 @@ class TestVpApfSystem(unittest.TestCase):
         self.assertEqual(law.GetInputPort("estimated_state").size(), 24)
         self.assertTrue(law.HasInputPort("query_object"))
         self.assertFalse(law.HasInputPort("goals"))  # fixed goals: no port, nothing read per step
-        self.assertEqual(law.GetOutputPort("desired_state").size(), 24)
-        self.assertEqual(law.GetOutputPort("telemetry").size(), len(TELEMETRY))
         self.assertEqual(law.num_input_ports(), 2)
-        self.assertEqual(law.num_output_ports(), 2)
+        # One state output, split by a Demultiplexer into the named parts.
+        self.assertEqual(law.num_output_ports(), 1)
+        self.assertEqual(law.GetOutputPort("state").size(), 24 + len(TELEMETRY))
+        self.assertEqual(law.output_sizes, {"desired_state": 24, "telemetry": len(TELEMETRY)})
+        split = self.sim.diagram.GetSubsystemByName("vp_apf_outputs")
+        self.assertEqual([split.get_output_port(i).size() for i in range(split.num_output_ports())],
+                         [24, len(TELEMETRY)])
+        root = self.sim.diagram.CreateDefaultContext()
+        x = law.GetOutputPort("state").Eval(law.GetMyContextFromRoot(root))
+        np.testing.assert_array_equal(split.get_output_port(0).Eval(split.GetMyContextFromRoot(root)), x[:24])
+        np.testing.assert_array_equal(x[:12], self.sim.station.q0)  # the desired state starts at q0
         moving = self.sim_goals.controller
         self.assertEqual(moving.GetInputPort("goals").size(), 6)
         self.assertEqual(moving.num_input_ports(), 3)

@@ -7,7 +7,7 @@ import numpy as np
 
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
-from systems.apf_common import TELEMETRY, damped_pinv_apply
+from systems.apf_common import TELEMETRY, damped_pinv_apply, law_state
 from systems.kernels_plus import (circulation_axis, joint_velocity, joint_velocity_within_limits, null_space_projector,
                                   velocity_damper)
 from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING
@@ -48,7 +48,7 @@ class TestCirculation(unittest.TestCase):
         axes_seen = None
         for k in range(5):
             ctx = update(sim, q + 0.004 * k * rng.normal(size=q.shape))
-            tel = ctx.get_discrete_state(law._telemetry_index).get_value()
+            tel = law_state(law, ctx)["telemetry"]
             self.assertGreater(tel[T["num_pairs"]], 0)
             v_l = tel[[T[f"v_rep_left_{c}"] for c in "xyz"]]
             v_r = tel[[T[f"v_rep_right_{c}"] for c in "xyz"]]
@@ -60,7 +60,7 @@ class TestCirculation(unittest.TestCase):
             # Mirror images: the two tangential speeds point in opposite directions.
             cos = t_l @ t_r / (np.linalg.norm(t_l) * np.linalg.norm(t_r))
             self.assertAlmostEqual(cos, -1.0, delta=1e-9)
-            axes = ctx.get_discrete_state(law._mem_index).get_value()[MEMORY:].copy()
+            axes = law_state(law, ctx)["plan_status"][MEMORY:].copy()
             self.assertTrue(axes.any())
             if axes_seen is not None:
                 kept = (axes_seen != 0) & (axes != 0)
@@ -162,15 +162,15 @@ class TestWatchdog(unittest.TestCase):
         root = sim.simulator.get_mutable_context()
         ctx = law.GetMyMutableContextFromRoot(root)
         # Force a watchdog alarm with the arms close: the next supervisory update starts a yield.
-        mem = ctx.get_mutable_discrete_state(law._mem_index).get_mutable_value()
+        mem = ctx.get_mutable_discrete_state(law._state_index).get_mutable_value()[law._memory]
         from systems.vp_apf_plus import FLAG
         mem[FLAG], mem[CLOSE] = 1.0, 1.0
         sim.simulator.AdvanceTo(0.15)
-        state = ctx.get_discrete_state(law._mem_index).get_value()
+        state = law_state(law, ctx)["plan_status"]
         self.assertGreaterEqual(state[YIELDING], 0)
         self.assertEqual(state[REPLANS], 1)
         sim.simulator.AdvanceTo(6.0)
-        state = ctx.get_discrete_state(law._mem_index).get_value()
+        state = law_state(law, ctx)["plan_status"]
         self.assertEqual(state[YIELDING], -1)  # the yield ended and both arms replanned to their goals
         self.assertGreaterEqual(state[YIELDED], 0)
 
@@ -185,11 +185,11 @@ class TestWatchdog(unittest.TestCase):
         law.GetInputPort("goals").FixValue(ctx, goals.ravel())
         sim.simulator.Initialize()
         sim.simulator.AdvanceTo(0.25)
-        self.assertEqual(ctx.get_discrete_state(law._mem_index).get_value()[REPLANS], 0)
+        self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 0)
         moved = goals + np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.0]])
         law.GetInputPort("goals").FixValue(ctx, moved.ravel())
         sim.simulator.AdvanceTo(0.36)
-        self.assertEqual(ctx.get_discrete_state(law._mem_index).get_value()[REPLANS], 1)
+        self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 1)
         np.testing.assert_array_equal(ctx.get_abstract_state(law._plan_index).get_value().goals, moved)
 
 
