@@ -402,10 +402,26 @@ def stalled(qd, arm_of_v, k, stall_speed):
 
 
 # -- the compiled path's entries: the geometry, the same law, the command -------------------------------
+def pack_limits(arm_of_v, v_limit, q_lower, q_upper, dt, nq) -> tuple:
+    """The joint limits as the kernels' `limits` argument: two flat buffers (floats, integers), one
+    array fewer to unbox per call than each table on its own (`limit_tables` unpacks them)."""
+    floats = np.concatenate([[dt], v_limit, q_lower, q_upper]).astype(float)
+    ints = np.concatenate([[nq, len(arm_of_v)], arm_of_v]).astype(np.int64)
+    return floats, ints
+
+
+@jit
+def limit_tables(limits):
+    """(arm of each v, velocity limits, q lower, q upper, dt, nq) from `pack_limits`' buffers (views)."""
+    floats, ints = limits
+    nq, nv = ints[0], ints[1]
+    return ints[2:2 + nv], floats[1:1 + nv], floats[1 + nv:1 + nv + nq], floats[1 + nv + nq:1 + nv + 2 * nq], floats[0], nq
+
+
 @jit
 def command_with(desired, qd, limits):
-    """`command` with limits = (arm of each v, velocity limits, q lower, q upper, dt, nq)."""
-    arm_of_v, v_limit, q_lower, q_upper, dt, nq = limits
+    """`command` with the packed limits (`pack_limits`)."""
+    arm_of_v, v_limit, q_lower, q_upper, dt, nq = limit_tables(limits)
     command(desired, qd, arm_of_v, v_limit, q_lower, q_upper, dt, nq)
 
 
@@ -436,7 +452,7 @@ def vp_apf_compiled(q, goals, chain, max_distance, mask, prm, tel, desired, limi
     stalled (then the caller adds Algorithm 1's disturbance and commands). Returns (q̇, commanded)."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
     qd = vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
-    if any_stalled(qd, tel, limits[0], prm[11], prm[12], prm[10]):
+    if any_stalled(qd, tel, limit_tables(limits)[0], prm[11], prm[12], prm[10]):
         return qd, False
     command_with(desired, qd, limits)
     return qd, True

@@ -13,8 +13,8 @@ import math
 import numpy as np
 
 from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, cholesky_solve3,
-                             command_with, gram, jit, repulsion_speed, select_pairs, serial_chain_geometry, telemetry,
-                             vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
+                             command_with, gram, jit, limit_tables, repulsion_speed, select_pairs, serial_chain_geometry,
+                             telemetry, vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
 # PLANNING_TIME (the wall time of the plans so far, s) is written by the planning events, never here.
@@ -317,31 +317,57 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
     return qd, stalled[0], stalled[1]
 
 
+def pack_plan(W, E, T, D, targets, flags) -> tuple:
+    """A plan's tables as the kernels' `plan` argument: two flat buffers (floats, integers), one
+    array fewer to unbox per call than each table on its own (`plan_tables` unpacks them)."""
+    floats = np.concatenate([W.ravel(), E.ravel(), T, D, targets.ravel()]).astype(float)
+    ints = np.concatenate([[W.shape[0], W.shape[1]], flags]).astype(np.int64)
+    return floats, ints
+
+
 @jit
-def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D, targets,
-                     plan_flags, mem, prm, u, tel, limits, u_given):
+def plan_tables(plan):
+    """(W, E, T, D, targets, flags) from `pack_plan`'s buffers (views; see `Plan`)."""
+    floats, ints = plan
+    K, nq = ints[0], ints[1]
+    i = 0
+    W = floats[i:i + K * nq].reshape((K, nq))
+    i += K * nq
+    E = floats[i:i + 6 * K].reshape((K, 2, 3))
+    i += 6 * K
+    T = floats[i:i + K - 1]
+    i += K - 1
+    D = floats[i:i + K]
+    i += K
+    return W, E, T, D, floats[i:i + 6].reshape((2, 3)), ints[2:5]
+
+
+@jit
+def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, plan, mem, prm, u, tel,
+                     limits, u_given):
     """`vp_apf_plus_law` and the command, unless an arm is stalled and no disturbance was given yet
     (then nothing is commanded: the caller draws u, restores mem and calls again with u_given).
     mem holds the memory's current values on entry (Drake's discrete update starts from a copy of
-    the state) and its next ones on return. Returns (q̇, stalled_left, stalled_right, commanded)."""
-    arm_of_v, q_lower, q_upper, nq = limits[0], limits[2], limits[3], limits[5]
+    the state) and its next ones on return; plan is `Plan.arrays` (`pack_plan`). Returns
+    (stalled_left, stalled_right, commanded)."""
+    arm_of_v, _, q_lower, q_upper, _, nq = limit_tables(limits)
+    W, E, T, D, targets, plan_flags = plan_tables(plan)
     mem_old = mem.copy()
     qd, stalled_l, stalled_r = vp_apf_plus_law(q, desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
                                                on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, prm, q_lower,
                                                q_upper, arm_of_v, u, tel)
     if (stalled_l or stalled_r) and not u_given:
-        return qd, stalled_l, stalled_r, False
+        return stalled_l, stalled_r, False
     command_with(desired, qd, limits)
-    return qd, stalled_l, stalled_r, True
+    return stalled_l, stalled_r, True
 
 
 @jit
-def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, W, E, T, D, targets, plan_flags,
-                         mem, prm, u, tel, limits, u_given):
+def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, plan, mem, prm, u, tel, limits, u_given):
     """`vp_apf_plus_step` on the compiled path's geometry, in one call."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
-    return vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, W, E, T, D,
-                            targets, plan_flags, mem, prm, u, tel, limits, u_given)
+    return vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, plan, mem, prm,
+                            u, tel, limits, u_given)
 
 
 @jit

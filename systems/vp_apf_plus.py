@@ -82,11 +82,12 @@ class Plan:
     kind: str
 
     flags: np.ndarray = field(init=False, repr=False)  # derived: (goal posture found, yielding arm, conflict)
-    arrays: tuple = field(init=False, repr=False)  # derived: the compiled update's (W, E, T, D, targets, flags)
+    arrays: tuple = field(init=False, repr=False)  # derived: the compiled update's `plan` (kernels_plus.pack_plan)
 
     def __post_init__(self):
         object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
-        object.__setattr__(self, "arrays", (self.W, self.E, self.T, self.D, self.targets, self.flags))
+        object.__setattr__(self, "arrays", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets,
+                                                                  self.flags))
 
 
 class VpApfPlusController(VpApfController):
@@ -283,8 +284,8 @@ class VpApfPlusController(VpApfController):
             geometry, step = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
         else:
             geometry, step = self._geometry(context, q, tel), kernels_plus.vp_apf_plus_step
-        args = (q, desired, *geometry, self._mask, self._on_ee, *plan.arrays, mem, self._params)
-        _, stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
+        args = (q, desired, *geometry, self._mask, self._on_ee, plan.arrays, mem, self._params)
+        stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
         if not commanded:
             # Algorithm 1 (as VP-APF) for the stalled arms; the step is a function of its inputs, so it
             # is simply asked again, from the same memory, with the disturbance (and then commands).
