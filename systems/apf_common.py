@@ -129,7 +129,8 @@ class ApfLawBase(LeafSystem):
             self._arm_of_v[a.v_indices] = k
             self._v_limit[a.v_indices] = a.v_limit
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-        self._limits = kernels.pack_limits(self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt, self._nq)
+        self._limits = kernels.pack_limits(self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt,
+                                           self._nq)
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")

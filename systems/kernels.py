@@ -415,7 +415,9 @@ def limit_tables(limits):
     """(arm of each v, velocity limits, q lower, q upper, dt, nq) from `pack_limits`' buffers (views)."""
     floats, ints = limits
     nq, nv = ints[0], ints[1]
-    return ints[2:2 + nv], floats[1:1 + nv], floats[1 + nv:1 + nv + nq], floats[1 + nv + nq:1 + nv + 2 * nq], floats[0], nq
+    arm_of_v, v_limit = ints[2:2 + nv], floats[1:1 + nv]
+    q_lower, q_upper = floats[1 + nv:1 + nv + nq], floats[1 + nv + nq:1 + nv + 2 * nq]
+    return arm_of_v, v_limit, q_lower, q_upper, floats[0], nq
 
 
 @jit
