@@ -7,6 +7,10 @@ warm-up, repeated; medians with their spread, and the ratios the project's speed
   3. vp_apf's update ≤ 0.15 × diffik_qp's (Drake's QP peer);
   4. vp_apf_plus's update ≤ 1.5 × vp_apf's (its components cost at most half of the law again).
 
+Each target's verdict is from the medians over the repeats; `best_runs_value` gives the same from
+each method's best repeat (interference only adds time: on a VM whose speed drifts, the two differ),
+and `split.hold_wall_max_over_min` how much the machine drifted during the run.
+
 Two VP-APF variants are timed alongside: every pair inside p1 repelling (`pair_band: .inf`) and the
 SceneGraph geometry backend (`backend: scene_graph`, the path for robots the compiled one cannot
 represent). And one baseline: `replay[vp_apf]`, the station alone following vp_apf's recorded desired
@@ -142,18 +146,22 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
     M = out["methods"]
     vp, ta, dq, ho, rp = M["vp_apf"], M["t_apf"], M["diffik_qp"], M["hold"], M[REPLAY]
     plus = M["vp_apf_plus"]
+    # Each target from the medians over the repeats (the verdict), and the same from each method's
+    # best repeat (`best_runs_value`, not a verdict): interference only ever adds time, so where the
+    # two differ much the machine drifted during the run.
     out["targets"] = {}
-    for name, m in (("vp_apf", vp), ("t_apf", ta), ("vp_apf_plus", plus)):
-        out["targets"][f"{name}_step_median_us"] = {"value": m["step_median_us"]["median"], "target": "<= 25"}
-        out["targets"][f"{name}_step_p99_us"] = {"value": m["step_p99_us"]["median"], "target": "<= 100"}
-    out["targets"].update({
-        "wall_vp_apf_over_replay": {"value": round(vp["wall_time_s"]["median"] / rp["wall_time_s"]["median"], 3),
-                                    "target": "<= 1.1"},
-        "step_vp_apf_over_diffik_qp": {"value": round(vp["step_median_us"]["median"] / dq["step_median_us"]["median"], 3),
-                                       "target": "<= 0.15"},
-        "step_vp_apf_plus_over_vp_apf": {"value": round(plus["step_median_us"]["median"] / vp["step_median_us"]["median"], 3),
-                                         "target": "<= 1.5"},
-    })
+    for stat, key in (("median", "value"), ("min", "best_runs_value")):
+        values = {}
+        for name, m in (("vp_apf", vp), ("t_apf", ta), ("vp_apf_plus", plus)):
+            values[f"{name}_step_median_us"] = (m["step_median_us"][stat], "<= 25")
+            values[f"{name}_step_p99_us"] = (m["step_p99_us"][stat], "<= 100")
+        values["wall_vp_apf_over_replay"] = (round(vp["wall_time_s"][stat] / rp["wall_time_s"][stat], 3), "<= 1.1")
+        values["step_vp_apf_over_diffik_qp"] = (
+            round(vp["step_median_us"][stat] / dq["step_median_us"][stat], 3), "<= 0.15")
+        values["step_vp_apf_plus_over_vp_apf"] = (
+            round(plus["step_median_us"][stat] / vp["step_median_us"][stat], 3), "<= 1.5")
+        for name, (value, bound) in values.items():
+            out["targets"].setdefault(name, {"target": bound})[key] = value
     for t in out["targets"].values():
         op, bound = t["target"].split()
         t["met"] = bool(t["value"] <= float(bound))
@@ -165,6 +173,8 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
         "law_cost_per_update_us": round((vp["wall_time_s"]["median"] - rp["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "motion_cost_per_update_us": round((rp["wall_time_s"]["median"] - ho["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "floor_step_median_us": M[FLOOR]["step_median_us"]["median"],
+        # How much the machine drifted: the slowest over the fastest of `hold`'s repeats.
+        "hold_wall_max_over_min": round(ho["wall_time_s"]["max"] / ho["wall_time_s"]["min"], 3),
     }
     return out
 
@@ -177,9 +187,10 @@ def markdown(result: dict) -> str:
         st, p = s["step_median_us"], s["step_p99_us"]
         lines.append(f"| {m} | {w['median']:.3f} ({w['min']:.3f}–{w['max']:.3f}) | "
                      + (f"{st['median']:.0f} ({st['min']:.0f}–{st['max']:.0f}) | {p['median']:.0f} |" if st else "– | – |"))
-    lines += ["", "| target | value | bound | met |", "|---|---|---|---|"]
+    lines += ["", "| target | value (medians) | bound | met | from the best repeats |", "|---|---|---|---|---|"]
     for name, t in result["targets"].items():
-        lines.append(f"| {name} | {t['value']} | {t['target']} | {'yes' if t['met'] else 'no'} |")
+        lines.append(f"| {name} | {t['value']} | {t['target']} | {'yes' if t['met'] else 'no'} | "
+                     f"{t.get('best_runs_value', '–')} |")
     if "split" in result:
         lines += ["", "| split of the closed loop (not a target) | value |", "|---|---|"]
         lines += [f"| {name} | {v} |" for name, v in result["split"].items()]

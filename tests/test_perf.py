@@ -15,11 +15,13 @@ class TestPerf(unittest.TestCase):
         for t in r["targets"].values():
             self.assertGreater(t["value"], 0.0)
             self.assertIsInstance(t["met"], bool)
+            self.assertEqual(t["best_runs_value"], t["value"])  # one repeat: the best is the median
         self.assertIn("| vp_apf |", perf.markdown(r))
         # The replay baseline follows vp_apf's own motion: the plant's share of the closed loop.
         self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_hold",
                                            "law_cost_per_update_us", "motion_cost_per_update_us",
-                                           "floor_step_median_us"})
+                                           "floor_step_median_us", "hold_wall_max_over_min"})
+        self.assertEqual(r["split"]["hold_wall_max_over_min"], 1.0)
         self.assertGreater(r["split"]["wall_vp_apf_over_hold"], 0.0)
 
     def test_floor_instrument_follows_vp_apfs_motion(self):
