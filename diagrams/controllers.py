@@ -8,7 +8,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from diagrams.scenario import Scenario, ScenarioError
 from diagrams.station import DualArmStation
-from systems.apf_common import add_law_outputs
+from systems.apf_common import ApfLawBase, add_law_outputs
 from systems.quintic import QuinticTrajectory
 from systems.t_apf import TApfController
 from systems.vp_apf import VpApfController
@@ -49,7 +49,7 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
 def controller_outputs(builder, system) -> dict:
     """{name: OutputPort} of a controller: the potential-field laws' one state split into its named
     parts (`add_law_outputs`), the other systems' own ports."""
-    if system.HasOutputPort("state") and hasattr(system, "output_sizes"):
+    if isinstance(system, ApfLawBase):
         return add_law_outputs(builder, system)
     return {system.get_output_port(i).get_name(): system.get_output_port(i) for i in range(system.num_output_ports())}
 

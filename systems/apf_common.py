@@ -43,6 +43,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import QueryObject, Role
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import Demultiplexer
 
 from systems import kernels
 from systems.serial_chain import NotRepresentable, check_against_scene_graph, read_serial_chains
@@ -320,7 +321,6 @@ def add_law_outputs(builder, law) -> dict:
     """Add a Demultiplexer that splits `law`'s `state` into its named outputs (`desired_state`,
     `telemetry`, and `plan_status` where the law has one); returns {name: OutputPort}. Drake's
     Demultiplexer is C++: its outputs cost no Python call."""
-    from pydrake.systems.primitives import Demultiplexer
     split = builder.AddNamedSystem(f"{law.get_name()}_outputs", Demultiplexer(list(law.output_sizes.values())))
     builder.Connect(law.GetOutputPort("state"), split.get_input_port())
     return {name: split.get_output_port(i) for i, name in enumerate(law.output_sizes)}
