@@ -130,6 +130,33 @@ def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
     return q0
 
 
+def joint_to_actuator(plant, v) -> np.ndarray:
+    """(nu, len(v)): the matrix that puts a torque on each of the joints v (plant's velocity indices)
+    onto that joint's actuator, in the plant's actuation order; ScenarioError for a joint without
+    exactly one actuator of its own."""
+    B = plant.MakeActuationMatrix()  # (nv, nu): joint torques = B u
+    B = B.toarray() if hasattr(B, "toarray") else np.asarray(B)
+    P_y = np.zeros((B.shape[1], len(v)))
+    for j, i in enumerate(v):
+        actuators = np.flatnonzero(B[i])
+        if len(actuators) != 1 or B[i, actuators[0]] != 1.0 or np.count_nonzero(B[:, actuators[0]]) != 1:
+            name = next(plant.get_joint(J).name() for J in plant.GetJointIndices()
+                        if plant.get_joint(J).velocity_start() == i and plant.get_joint(J).num_velocities() == 1)
+            raise ScenarioError(f"joint {name!r} needs exactly one actuator of its own (PID control)")
+        P_y[actuators[0], j] = 1.0
+    return P_y
+
+
+def _connect_through(builder, source, sink, M: np.ndarray, name: str) -> None:
+    """source → M → sink, with a MatrixGain named `name` unless M is the identity."""
+    if M.shape[0] == M.shape[1] and np.array_equal(M, np.eye(M.shape[0])):
+        builder.Connect(source, sink)
+        return
+    gain = builder.AddNamedSystem(name, MatrixGain(M))
+    builder.Connect(source, gain.get_input_port())
+    builder.Connect(gain.get_output_port(), sink)
+
+
 def selection(rows, n: int) -> np.ndarray:
     S = np.zeros((len(rows), n))
     S[np.arange(len(rows)), rows] = 1.0
@@ -280,21 +307,24 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     gravity = builder.AddNamedSystem(
         "gravity_feedforward", InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
     builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
-    for arm in arms:
-        m = M_diag[arm.v_indices]
-        kp = m * w * w
-        pid = builder.AddNamedSystem(f"{arm.name}_pid", PidController(kp=kp, ki=kir * kp, kd=2 * z * w * m))
-        pick_desired = builder.AddNamedSystem(
-            f"{arm.name}_desired", MatrixGain(selection(np.r_[arm.q_indices, nq + arm.v_indices], nq + nv)))
-        pick_gravity = builder.AddNamedSystem(f"{arm.name}_gravity", MatrixGain(selection(arm.v_indices, nv)))
-        total = builder.AddNamedSystem(f"{arm.name}_torque", Adder(2, len(arm.v_indices)))
-        builder.Connect(desired.get_output_port(), pick_desired.get_input_port())
-        builder.Connect(pick_desired.get_output_port(), pid.get_input_port_desired_state())
-        builder.Connect(plant.get_state_output_port(arm.instance), pid.get_input_port_estimated_state())
-        builder.Connect(gravity.get_output_port_generalized_force(), pick_gravity.get_input_port())
-        builder.Connect(pid.get_output_port_control(), total.get_input_port(0))
-        builder.Connect(pick_gravity.get_output_port(), total.get_input_port(1))
-        builder.Connect(total.get_output_port(), plant.get_actuation_input_port(arm.instance))
+    # One PidController for both arms' joints (the gains are per joint: the same arithmetic as one
+    # per arm, with fewer systems for the Simulator to evaluate at every plant step). P_x picks the
+    # arms' [q; v] from the plant's state, P_y puts each joint's torque on its actuator.
+    v = np.concatenate([arm.v_indices for arm in arms])
+    x = np.concatenate([np.concatenate([arm.q_indices for arm in arms]), nq + v])
+    P_y = joint_to_actuator(plant, v)
+    m = M_diag[v]
+    kp = m * w * w
+    pid = builder.AddNamedSystem("joint_pid", PidController(state_projection=selection(x, nq + nv), output_projection=P_y,
+                                                            kp=kp, ki=kir * kp, kd=2 * z * w * m))
+    torque = builder.AddNamedSystem("joint_torque", Adder(2, P_y.shape[0]))
+    _connect_through(builder, desired.get_output_port(), pid.get_input_port_desired_state(), selection(x, nq + nv),
+                     "desired_joint_state")
+    builder.Connect(plant.get_state_output_port(), pid.get_input_port_estimated_state())
+    builder.Connect(pid.get_output_port_control(), torque.get_input_port(0))
+    _connect_through(builder, gravity.get_output_port_generalized_force(), torque.get_input_port(1),
+                     P_y @ selection(v, nv), "joint_gravity")
+    builder.Connect(torque.get_output_port(), plant.get_actuation_input_port())
 
     monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(
         scene_graph.model_inspector(), arm_geometry=arm_geometry_if_needed(plant, scene_graph, arms)))

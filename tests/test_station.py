@@ -110,3 +110,47 @@ class TestStation(unittest.TestCase):
                 i = a.v_indices
                 self.assertAlmostEqual(bounds[a.name][k], pid_time_step_bound(M[np.ix_(i, i)], st.pid_inertia[i], 60.0, 2.0),
                                        delta=1e-12)
+
+
+class TestJointToActuator(unittest.TestCase):
+    """The one PidController's output projection: each arm joint's torque on its own actuator."""
+
+    URDF = """<robot name="r">
+      <link name="world"/><link name="base"/>
+      <joint name="weld" type="fixed"><parent link="world"/><child link="base"/></joint>
+      <link name="a"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+      <link name="b"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+      <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+      {transmission}
+    </robot>"""
+    TRANSMISSION = """<transmission type="SimpleTransmission" name="t_{j}"><joint name="{j}"/><actuator name="m_{j}"/>
+      <mechanicalReduction>1</mechanicalReduction></transmission>"""
+
+    def _plant(self, actuated):
+        from pydrake.multibody.parsing import Parser
+        from pydrake.multibody.plant import MultibodyPlant
+        plant = MultibodyPlant(0.001)
+        text = self.URDF.format(transmission="".join(self.TRANSMISSION.format(j=j) for j in actuated))
+        Parser(plant).AddModelsFromString(text, "urdf")
+        plant.Finalize()
+        return plant
+
+    def test_the_station_robot_is_identity(self):
+        from diagrams.station import joint_to_actuator
+        plant, _, _, arms = make_plant(Scenario())
+        v = np.concatenate([a.v_indices for a in arms])
+        np.testing.assert_array_equal(joint_to_actuator(plant, v), np.eye(12))
+
+    def test_actuators_in_another_order_are_followed(self):
+        from diagrams.station import joint_to_actuator
+        plant = self._plant(["j2", "j1"])  # actuator 0 drives j2
+        P_y = joint_to_actuator(plant, np.array([0, 1]))
+        np.testing.assert_array_equal(P_y, [[0.0, 1.0], [1.0, 0.0]])
+
+    def test_an_unactuated_joint_is_a_scenario_error(self):
+        from diagrams.scenario import ScenarioError
+        from diagrams.station import joint_to_actuator
+        plant = self._plant(["j1"])
+        with self.assertRaisesRegex(ScenarioError, "joint 'j2' needs exactly one actuator"):
+            joint_to_actuator(plant, np.array([0, 1]))
