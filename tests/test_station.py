@@ -154,3 +154,29 @@ class TestJointToActuator(unittest.TestCase):
         plant = self._plant(["j1"])
         with self.assertRaisesRegex(ScenarioError, "joint 'j2' needs exactly one actuator"):
             joint_to_actuator(plant, np.array([0, 1]))
+
+
+class TestSampling(unittest.TestCase):
+    def test_a_law_reads_the_state_of_the_instant_it_updates_at(self):
+        """The plant's step is a discrete update (unsampled output ports), simultaneous with the
+        law's: the update at t_k reads the plant state of t_k, the one the state logger records at t_k
+        (its goal error, logged at t_k+1, is that state's to 1e-12 m). With sampled ports the plant
+        stepped first and the law read the state of t_k + 1 ms (millimetres apart while moving)."""
+        from diagrams.scenario import load_scenario
+        from systems.apf_common import TELEMETRY
+        import dataclasses
+        sim = build_simulation(dataclasses.replace(load_scenario("crossing"), duration=0.3))
+        sim.run()
+        logs = sim.logs()
+        x, tel = logs["state"].data(), logs["telemetry"].data()
+        np.testing.assert_allclose(logs["state"].sample_times(), logs["telemetry"].sample_times())
+        plant, arm = sim.station.plant, sim.station.arms[0]
+        ctx = plant.CreateDefaultContext()
+        column = TELEMETRY.index("goal_error_left")
+        moved = 0.0
+        for k in range(10, x.shape[1] - 1):
+            plant.SetPositions(ctx, x[:plant.num_positions(), k])
+            p = plant.CalcPointsPositions(ctx, arm.ee_frame, np.zeros(3), plant.world_frame())[:, 0]
+            self.assertAlmostEqual(tel[column, k + 1], np.linalg.norm(np.asarray(sim.scenario.goal_left) - p), delta=1e-12)
+            moved = max(moved, abs(tel[column, k + 1] - tel[column, k]))
+        self.assertGreater(moved, 1e-3)  # the arm moves: a one-step-late read would not pass
