@@ -321,8 +321,8 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     P_y = joint_to_actuator(plant, v)
     m = M_diag[v]
     kp = m * w * w
-    pid = builder.AddNamedSystem("joint_pid", PidController(state_projection=selection(x, nq + nv), output_projection=P_y,
-                                                            kp=kp, ki=kir * kp, kd=2 * z * w * m))
+    pid = builder.AddNamedSystem("joint_pid", PidController(
+        state_projection=selection(x, nq + nv), output_projection=P_y, kp=kp, ki=kir * kp, kd=2 * z * w * m))
     torque = builder.AddNamedSystem("joint_torque", Adder(2, P_y.shape[0]))
     _connect_through(builder, desired.get_output_port(), pid.get_input_port_desired_state(), selection(x, nq + nv),
                      "desired_joint_state")

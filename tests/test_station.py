@@ -177,6 +177,7 @@ class TestSampling(unittest.TestCase):
         for k in range(10, x.shape[1] - 1):
             plant.SetPositions(ctx, x[:plant.num_positions(), k])
             p = plant.CalcPointsPositions(ctx, arm.ee_frame, np.zeros(3), plant.world_frame())[:, 0]
-            self.assertAlmostEqual(tel[column, k + 1], np.linalg.norm(np.asarray(sim.scenario.goal_left) - p), delta=1e-12)
+            expected = np.linalg.norm(np.asarray(sim.scenario.goal_left) - p)
+            self.assertAlmostEqual(tel[column, k + 1], expected, delta=1e-12)
             moved = max(moved, abs(tel[column, k + 1] - tel[column, k]))
         self.assertGreater(moved, 1e-3)  # the arm moves: a one-step-late read would not pass
