@@ -318,14 +318,13 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     # arms' [q; v] from the plant's state, P_y puts each joint's torque on its actuator.
     v = np.concatenate([arm.v_indices for arm in arms])
     x = np.concatenate([np.concatenate([arm.q_indices for arm in arms]), nq + v])
-    P_y = joint_to_actuator(plant, v)
+    P_x, P_y = selection(x, nq + nv), joint_to_actuator(plant, v)
     m = M_diag[v]
     kp = m * w * w
     pid = builder.AddNamedSystem("joint_pid", PidController(
-        state_projection=selection(x, nq + nv), output_projection=P_y, kp=kp, ki=kir * kp, kd=2 * z * w * m))
+        state_projection=P_x, output_projection=P_y, kp=kp, ki=kir * kp, kd=2 * z * w * m))
     torque = builder.AddNamedSystem("joint_torque", Adder(2, P_y.shape[0]))
-    _connect_through(builder, desired.get_output_port(), pid.get_input_port_desired_state(), selection(x, nq + nv),
-                     "desired_joint_state")
+    _connect_through(builder, desired.get_output_port(), pid.get_input_port_desired_state(), P_x, "desired_joint_state")
     builder.Connect(plant.get_state_output_port(), pid.get_input_port_estimated_state())
     builder.Connect(pid.get_output_port_control(), torque.get_input_port(0))
     _connect_through(builder, gravity.get_output_port_generalized_force(), torque.get_input_port(1),

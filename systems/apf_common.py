@@ -147,13 +147,14 @@ class ApfLawBase(LeafSystem):
         self._goal_port = self.DeclareVectorInputPort("goals", 6) if goals_input else None
         # The one discrete state: [desired_state | telemetry | memory] (module docstring).
         memory = np.zeros(0) if memory is None else np.asarray(memory, dtype=float)
-        n_desired = self._nq + self._nv
-        self.output_sizes = {"desired_state": n_desired, "telemetry": len(TELEMETRY)}
+        self.output_sizes = {"desired_state": self._nq + self._nv, "telemetry": len(TELEMETRY)}
         if len(memory):
             self.output_sizes["plan_status"] = len(memory)
-        self._desired = slice(0, n_desired)
-        self._telemetry = slice(n_desired, n_desired + len(TELEMETRY))
-        self._memory = slice(n_desired + len(TELEMETRY), n_desired + len(TELEMETRY) + len(memory))
+        ends = np.cumsum(list(self.output_sizes.values()))
+        self._parts = {name: slice(int(end) - size, int(end))  # each output's part of the state
+                       for (name, size), end in zip(self.output_sizes.items(), ends)}
+        self._desired, self._telemetry = self._parts["desired_state"], self._parts["telemetry"]
+        self._memory = self._parts.get("plan_status", slice(0, 0))
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv), np.zeros(len(TELEMETRY)), memory]
         self._state_index = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
@@ -329,5 +330,4 @@ def add_law_outputs(builder, law) -> dict:
 def law_state(law, context) -> dict:
     """{output name: a copy of its part of `law`'s state} in the law's own `context`."""
     x = context.get_discrete_state(law._state_index).get_value()
-    return {name: x[sl].copy() for name, sl in (("desired_state", law._desired), ("telemetry", law._telemetry),
-                                                 ("plan_status", law._memory)) if name in law.output_sizes}
+    return {name: x[part].copy() for name, part in law._parts.items()}
