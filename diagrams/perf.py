@@ -33,7 +33,6 @@ import time
 import numpy as np
 
 from diagrams.scenario import load_scenario
-from systems import kernels
 from systems.vp_apf import VpApfController
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "vp_apf_plus", "diffik_qp")
@@ -94,12 +93,11 @@ class _PortsOnly(VpApfController):
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
         self._state_port.Eval(context)
-        self._goals_now(context)
+        self._inputs(context)
         x = discrete_state.get_mutable_value(self._state_index)
-        desired, tel = x[self._desired], x[self._telemetry]
         k = min(int(round(context.get_time() / self._dt)) + 1, len(self._recorded) - 1)
-        desired[:] = self._recorded[k]
-        tel[kernels.TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
+        x[:len(self._recorded[k])] = self._recorded[k]
+        x[self._update_time] = (time.perf_counter() - t0) * 1e6
 
 
 def _stats(xs) -> dict:

@@ -14,8 +14,10 @@ and computes everything in one periodic discrete update (never in an output call
 One state vector, not one per output: from Python every state access is a binding call, and in the
 closed loop (cold caches after the plant's step) each costs a few microseconds of the update.
 
-Per update, Python reads the estimated state, calls one compiled law (`systems.kernels`) on the
-step's geometry, and writes the discrete state. The geometry (end-effector positions and Jacobians,
+Per update, Python reads the estimated state and the law's inputs (the goals; vp_apf_plus's plan)
+and makes one compiled call with them, the law's discrete state (written in place) and its
+constant tables (packed once: `kernels.pack_law_tables`); only where Algorithm 1 finds an arm
+stalled does it draw the disturbance and call again. The geometry (end-effector positions and Jacobians,
 every left-right pair within d + p1 with its witnesses and normal) comes from one of two backends:
   compiled     each arm's serial chain and capsules, read from the MultibodyPlant and SceneGraph once
                (`systems.serial_chain`, checked against both when the law is built) and evaluated in
@@ -25,7 +27,8 @@ every left-right pair within d + p1 with its witnesses and normal) comes from on
                Drake's own when the law is built).
 `backend: auto` (the default) takes the compiled one where the robot allows it; `backend` says which
 ran. Either way the run's reported distances are SceneGraph's (the station's clearance monitor).
-Subclasses give the law: `_law` (a kernel) and its `_params`, and `_finish` (Algorithm 1).
+Subclasses give the law (`_set_law`: its compiled entries, `kernels.LawKernels`, and parameters),
+its inputs (`_inputs`) and Algorithm 1's random speeds (`_disturbance`).
 
 The update's own wall time (from reading the ports to the command, µs) is the telemetry's last
 column, `update_time_us`: the run's per-step cost lives in the Context like everything else the law
@@ -153,8 +156,10 @@ class ApfLawBase(LeafSystem):
         ends = np.cumsum(list(self.output_sizes.values()))
         self._parts = {name: slice(int(end) - size, int(end))  # each output's part of the state
                        for (name, size), end in zip(self.output_sizes.items(), ends)}
-        self._desired, self._telemetry = self._parts["desired_state"], self._parts["telemetry"]
         self._memory = self._parts.get("plan_status", slice(0, 0))
+        # The telemetry's two columns written here, not by the kernels (`kernels.state_parts`).
+        self._update_time = self._parts["telemetry"].start + kernels.TEL_UPDATE_TIME
+        self._fallback = self._parts["telemetry"].start + kernels.TEL_FALLBACK
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv), np.zeros(len(TELEMETRY)), memory]
         self._state_index = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
@@ -228,40 +233,58 @@ class ApfLawBase(LeafSystem):
             self._fallback_chains = None
 
     # -- the update -------------------------------------------------------------------------------
+    def _set_law(self, law: kernels.LawKernels, params: np.ndarray, on_ee=None) -> None:
+        """The subclass's law (its three compiled entries, `kernels.LawKernels`) and parameters,
+        packed with the rest of what the update reads into the law's constant tables, once."""
+        self._kernels, self._params = law, np.asarray(params, dtype=float)
+        chain = self._chain_arrays if self._chains is not None else None
+        self._tables = kernels.pack_law_tables(chain, self._mask, self._params, self._limits, self._bound, on_ee)
+
     def _goals_now(self, context) -> np.ndarray:
         return self._goals if self._goal_port is None else self._goal_port.Eval(context).reshape(2, 3)
 
-    def _geometry(self, context, q, tel):
+    def _inputs(self, context) -> tuple:
+        """The law's inputs of this step after the estimated state: the goals (2, 3)."""
+        return (self._goals_now(context),)
+
+    def _update(self, context, discrete_state):
+        t0 = time.perf_counter()
+        state = self._state_port.Eval(context)
+        inputs = self._inputs(context)
+        x = discrete_state.get_mutable_value(self._state_index)
+        floats, ints = self._tables
+        if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
+            stalled = self._kernels.update(state, *inputs, x, floats, ints)
+            if stalled:  # Algorithm 1: asked again, with the disturbance
+                self._kernels.update_disturbed(state, *inputs, x, floats, ints, self._disturbance(context, stalled))
+        else:
+            geometry = self._geometry(context, state[:self._nq], x)
+            stalled = self._kernels.step(state, *inputs, *geometry, x, floats, ints, None)
+            if stalled:
+                self._kernels.step(state, *inputs, *geometry, x, floats, ints, self._disturbance(context, stalled))
+        x[self._update_time] = (time.perf_counter() - t0) * 1e6
+
+    def _disturbance(self, context, stalled: int) -> np.ndarray:
+        """Algorithm 1's joint speeds u for the stalled arms (bit k: arm k); a law without Algorithm 1
+        never reports a stalled arm."""
+        raise NotImplementedError
+
+    def _geometry(self, context, q, x):
         """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring), on the
         SceneGraph path. Where SceneGraph's query throws (touching capsules in one plane, Drake issue
-        18704), the step's geometry is Section 3.1's (the compiled chains) and `distance_fallback` is 1."""
+        18704), the step's geometry is Section 3.1's (the compiled chains) and `distance_fallback`
+        (in the law's state x) is 1."""
         try:
             geometry = self._geometry_scene_graph(self._query_port.Eval(context), q)
-            tel[kernels.TEL_FALLBACK] = 0.0
+            x[self._fallback] = 0.0
         except RuntimeError as e:
             if self._fallback_chains is None:
                 raise RuntimeError(f"SceneGraph's signed distance failed in the {self.get_name()} law at "
                                    f"t = {context.get_time():.4f} s and this robot has no Section 3.1 stand-in "
                                    f"({self.backend_reason}): {str(e).strip().splitlines()[-1]}") from None
             geometry = self._fallback_chains.geometry(q, self._bound)
-            tel[kernels.TEL_FALLBACK] = 1.0
+            x[self._fallback] = 1.0
         return geometry
-
-    def _update(self, context, discrete_state):
-        t0 = time.perf_counter()
-        q = self._state_port.Eval(context)[:self._nq]
-        goals = self._goals_now(context)
-        x = discrete_state.get_mutable_value(self._state_index)
-        desired, tel = x[self._desired], x[self._telemetry]
-        if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
-            qd, commanded = self._compiled_law(q, goals, self._chain_arrays, self._bound, self._mask, self._params,
-                                               tel, desired, self._limits)
-        else:
-            qd, commanded = self._law(goals, *self._geometry(context, q, tel), self._mask, self._params, tel), False
-        if not commanded:
-            self._finish(context, qd, tel)
-            kernels.command_with(desired, qd, self._limits)
-        tel[kernels.TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
 
     # -- the SceneGraph path -------------------------------------------------------------------------
     def _geometry_scene_graph(self, query, q):
@@ -303,20 +326,6 @@ class ApfLawBase(LeafSystem):
         n = query.GetPoseInWorld(pair.id_A).translation() - query.GetPoseInWorld(pair.id_B).translation()
         nn = np.linalg.norm(n)
         return n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0])
-
-    # -- the law (subclasses) ---------------------------------------------------------------------
-    def _law(self, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel):
-        """The compiled law: q̇ (nv,) from the step's geometry; writes the telemetry row."""
-        raise NotImplementedError
-
-    def _compiled_law(self, q, goals, chain, max_distance, mask, prm, tel, desired, limits):
-        """The same law on the compiled path's geometry, and the command (`kernels.*_compiled`), in one
-        call; returns (q̇, commanded), not commanded where `_finish` has to act first."""
-        raise NotImplementedError
-
-    def _finish(self, context, qd, tel) -> None:
-        """Change q̇ in place after the law (Algorithm 1 for VP-APF); nothing by default."""
-
 
 def add_law_outputs(builder, law) -> dict:
     """Add a Demultiplexer that splits `law`'s `state` into its named outputs (`desired_state`,

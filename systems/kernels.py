@@ -23,6 +23,7 @@ the machine code is kept in `__pycache__`, so only the first run on a checkout c
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -401,10 +402,10 @@ def stalled(qd, arm_of_v, k, stall_speed):
     return s < stall_speed * stall_speed
 
 
-# -- the compiled path's entries: the geometry, the same law, the command -------------------------------
+# -- the laws' constant tables and one update's entries ---------------------------------------------------
 def pack_limits(arm_of_v, v_limit, q_lower, q_upper, dt, nq) -> tuple:
-    """The joint limits as the kernels' `limits` argument: two flat buffers (floats, integers), one
-    array fewer to unbox per call than each table on its own (`limit_tables` unpacks them)."""
+    """The joint limits as the kernels' `limits` tables: two flat buffers (floats, integers), which
+    `limit_tables` unpacks."""
     floats = np.concatenate([[dt], v_limit, q_lower, q_upper]).astype(float)
     ints = np.concatenate([[nq, len(arm_of_v)], arm_of_v]).astype(np.int64)
     return floats, ints
@@ -427,37 +428,136 @@ def command_with(desired, qd, limits):
     command(desired, qd, arm_of_v, v_limit, q_lower, q_upper, dt, nq)
 
 
+def pack_law_tables(chain, mask, prm, limits, max_distance, on_ee=None) -> tuple:
+    """Everything a law's update reads that is fixed when the law is built, as two flat buffers
+    (floats, integers) that `law_tables` unpacks inside compiled code: the serial chains
+    (`SerialChains.arrays`, or none on the SceneGraph path), the geometry rows' joint masks, the
+    law's parameters, the joint limits (`pack_limits`), d + p1 and vp_apf_plus's rows on the
+    end-effector's link. Numba unboxes every array argument of a call from Python, and in the
+    closed loop (cold caches after the plant's step) that costs about a microsecond per array:
+    one update passes five arrays, not fourteen."""
+    chain_f, chain_i = chain if chain is not None else (np.zeros(0), np.zeros(0, np.int64))
+    on_ee = np.zeros(len(mask), np.int64) if on_ee is None else np.asarray(on_ee, np.int64)
+    float_parts = [chain_f, np.ravel(mask), prm, limits[0], [max_distance]]
+    int_parts = [chain_i, limits[1], list(np.shape(mask)), on_ee]
+    head = 2 + len(float_parts) + 1 + len(int_parts) + 1  # counts, then both parts' offsets
+    f_offsets = np.cumsum([0] + [len(a) for a in float_parts])
+    i_offsets = head + np.cumsum([0] + [len(a) for a in int_parts])
+    floats = np.concatenate([np.asarray(a, dtype=float) for a in float_parts])
+    ints = np.concatenate([[len(float_parts), len(int_parts)], f_offsets, i_offsets]
+                          + [np.asarray(a, dtype=np.int64) for a in int_parts]).astype(np.int64)
+    return floats, ints
+
+
 @jit
-def any_stalled(qd, tel, arm_of_v, stall_speed, disturbance_speed, tol):
-    """Algorithm 1's test on either arm (with its disturbance on): away from the goal, ‖q̇_k‖ below
-    stall_speed."""
-    if disturbance_speed <= 0.0:
-        return False
+def law_tables(floats, ints):
+    """(chain, mask, prm, limits, max_distance, on_ee) from `pack_law_tables`' buffers (views)."""
+    nf = ints[0]
+    f, i = ints[2:3 + nf], ints[3 + nf:]  # the float parts' offsets, then the integer parts'
+    chain = (floats[f[0]:f[1]], ints[i[0]:i[1]])
+    rows, nv = ints[i[2]], ints[i[2] + 1]
+    mask = floats[f[1]:f[2]].reshape((rows, nv))
+    limits = (floats[f[3]:f[4]], ints[i[1]:i[2]])
+    return chain, mask, floats[f[2]:f[3]], limits, floats[f[4]], ints[i[3]:i[4]]
+
+
+@jit
+def state_parts(x, nq):
+    """The law's discrete state's parts (views): desired state [q; v], telemetry, memory."""
+    return x[:2 * nq], x[2 * nq:2 * nq + TELEMETRY_SIZE], x[2 * nq + TELEMETRY_SIZE:]
+
+
+@jit
+def stalled_arms(qd, tel, arm_of_v, stall_speed, disturbance_speed, tol):
+    """Algorithm 1's test (with its disturbance on): the arms away from their goals slower than
+    stall_speed, as bits (bit k: arm k; 0: none)."""
+    bits = 0
+    if disturbance_speed > 0.0:
+        for k in range(2):
+            if tel[TEL_GOAL_ERROR + k] >= tol and stalled(qd, arm_of_v, k, stall_speed):
+                bits |= 1 << k
+    return bits
+
+
+@jit
+def mark_disturbed(tel, stalled):
+    """The stalled arms' (bit k: arm k) mode is `disturbed`."""
     for k in range(2):
-        if tel[TEL_GOAL_ERROR + k] >= tol and stalled(qd, arm_of_v, k, stall_speed):
-            return True
-    return False
+        if stalled >> k & 1:
+            tel[TEL_MODE + k] = MODE_DISTURBED
 
 
 @jit
-def t_apf_compiled(q, goals, chain, max_distance, mask, prm, tel, desired, limits):
-    """One T-APF update on the compiled path: geometry, law, command. Returns (q̇, commanded)."""
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
+def disturb(qd, u, stalled, tel):
+    """Algorithm 1, step 6: q̇ += u, the caller's random joint speeds for the stalled arms."""
+    for j in range(len(qd)):
+        qd[j] += u[j]
+    mark_disturbed(tel, stalled)
+
+
+# Each law has three entries, all of them `(..., x, floats, ints)` with x the law's whole discrete
+# state (written in place) and (floats, ints) its `pack_law_tables`, returning the stalled arms:
+#   *_step(state, inputs, geometry, x, floats, ints, u)  the law on a step's geometry, either path's;
+#   *_update(state, inputs, x, floats, ints)             the compiled path's one call per step;
+#   *_update_disturbed(..., u)                           its retry with Algorithm 1's speeds u
+#                                                        (VP-APF and vp_apf_plus: T-APF has none).
+# A step that finds an arm stalled and has no u commands nothing and leaves x's memory as it was:
+# the caller draws u and asks again (every output is a function of the inputs). `inputs` is the
+# goals (2, 3) for T-APF and VP-APF.
+@jit
+def t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u):
+    """T-APF (Eq 9–14) and the command; T-APF has no disturbance, so nothing is ever stalled."""
+    _, mask, prm, limits, _, _ = law_tables(floats, ints)
+    desired, tel, _ = state_parts(x, limits[1][0])
     qd = t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
     command_with(desired, qd, limits)
-    return qd, True
+    return 0
 
 
 @jit
-def vp_apf_compiled(q, goals, chain, max_distance, mask, prm, tel, desired, limits):
-    """One VP-APF update on the compiled path: geometry, law, and the command unless an arm is
-    stalled (then the caller adds Algorithm 1's disturbance and commands). Returns (q̇, commanded)."""
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
+def t_apf_update(state, goals, x, floats, ints):
+    chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:limits[1][0]], chain, max_distance)
+    return t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, None)
+
+
+@jit
+def vp_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u):
+    """VP-APF (Eq 18–23), Algorithm 1's test and the command (see the entries above)."""
+    _, mask, prm, limits, _, _ = law_tables(floats, ints)
+    arm_of_v, _, _, _, _, nq = limit_tables(limits)
+    desired, tel, _ = state_parts(x, nq)
     qd = vp_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
-    if any_stalled(qd, tel, limit_tables(limits)[0], prm[11], prm[12], prm[10]):
-        return qd, False
+    stalled = stalled_arms(qd, tel, arm_of_v, prm[11], prm[12], prm[10])
+    if stalled:
+        if u is None:
+            return stalled
+        disturb(qd, u, stalled, tel)
     command_with(desired, qd, limits)
-    return qd, True
+    return stalled
+
+
+@jit
+def vp_apf_update(state, goals, x, floats, ints):
+    return vp_apf_update_disturbed(state, goals, x, floats, ints, None)
+
+
+@jit
+def vp_apf_update_disturbed(state, goals, x, floats, ints, u):
+    chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:limits[1][0]], chain, max_distance)
+    return vp_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
+
+
+class LawKernels(NamedTuple):
+    """A law's three entries (see above)."""
+    step: object
+    update: object
+    update_disturbed: object  # None: the law has no disturbance
+
+
+T_APF = LawKernels(t_apf_step, t_apf_update, None)
+VP_APF = LawKernels(vp_apf_step, vp_apf_update, vp_apf_update_disturbed)
 
 
 # -- the laws -----------------------------------------------------------------------------------------

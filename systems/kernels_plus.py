@@ -3,7 +3,8 @@
 
 One update is `vp_apf_plus_law` (the reference along the plan, Eq 18–23 with the null-space terms,
 the joint-limit locking, the watchdog's timers, the circulation axes, Algorithm 1's disturbance
-drawn by the caller, the velocity damper), then `kernels.command` (`vp_apf_plus_step`).
+drawn by the caller, the velocity damper), then `kernels.command` (`vp_apf_plus_step`), entered as
+`kernels`' laws are (`VP_APF_PLUS`, with the plan's two arrays as the step's inputs).
 """
 
 from __future__ import annotations
@@ -12,9 +13,10 @@ import math
 
 import numpy as np
 
-from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, _dot, _norm, add_damped_pinv, cholesky_solve3,
-                             command_with, gram, jit, limit_tables, repulsion_speed, select_pairs, serial_chain_geometry,
-                             telemetry, vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
+from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, LawKernels, _dot, _norm, add_damped_pinv,
+                             cholesky_solve3, command_with, gram, jit, law_tables, limit_tables, mark_disturbed,
+                             repulsion_speed, select_pairs, serial_chain_geometry, state_parts, telemetry,
+                             vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
 # PLANNING_TIME (the wall time of the plans so far, s) is written by the planning events, never here.
@@ -343,31 +345,44 @@ def plan_tables(plan):
 
 
 @jit
-def vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, plan, mem, prm, u, tel,
-                     limits, u_given):
-    """`vp_apf_plus_law` and the command, unless an arm is stalled and no disturbance was given yet
-    (then nothing is commanded: the caller draws u, restores mem and calls again with u_given).
-    mem holds the memory's current values on entry (Drake's discrete update starts from a copy of
-    the state) and its next ones on return; plan is `Plan.arrays` (`pack_plan`). Returns
-    (stalled_left, stalled_right, commanded)."""
+def vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u):
+    """`vp_apf_plus_law` and the command, with `kernels.vp_apf_step`'s contract: an arm stalled and no
+    disturbance u yet, nothing is commanded and the memory is left as it was (the caller draws u
+    and asks again). x's memory holds its current values on entry (Drake's discrete update starts
+    from a copy of the state) and its next ones on return; (plan_f, plan_i) is `Plan.arrays`
+    (`pack_plan`). Returns the stalled arms (bit k: arm k)."""
+    _, mask, prm, limits, _, on_ee = law_tables(floats, ints)
     arm_of_v, _, q_lower, q_upper, _, nq = limit_tables(limits)
-    W, E, T, D, targets, plan_flags = plan_tables(plan)
+    desired, tel, mem = state_parts(x, nq)
+    W, E, T, D, targets, plan_flags = plan_tables((plan_f, plan_i))
     mem_old = mem.copy()
-    qd, stalled_l, stalled_r = vp_apf_plus_law(q, desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
-                                               on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, prm, q_lower,
-                                               q_upper, arm_of_v, u, tel)
-    if (stalled_l or stalled_r) and not u_given:
-        return stalled_l, stalled_r, False
+    qd, stalled_l, stalled_r = vp_apf_plus_law(state[:nq], desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l,
+                                               row_r, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old, mem,
+                                               prm, q_lower, q_upper, arm_of_v,
+                                               np.zeros(len(arm_of_v)) if u is None else u, tel)
+    stalled = (1 if stalled_l else 0) | (2 if stalled_r else 0)
+    if stalled:
+        if u is None:
+            mem[:] = mem_old
+            return stalled
+        mark_disturbed(tel, stalled)
     command_with(desired, qd, limits)
-    return stalled_l, stalled_r, True
+    return stalled
 
 
 @jit
-def vp_apf_plus_compiled(q, desired, chain, max_distance, mask, on_ee, plan, mem, prm, u, tel, limits, u_given):
-    """`vp_apf_plus_step` on the compiled path's geometry, in one call."""
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(q, chain, max_distance)
-    return vp_apf_plus_step(q, desired, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee, plan, mem, prm,
-                            u, tel, limits, u_given)
+def vp_apf_plus_update(state, plan_f, plan_i, x, floats, ints):
+    return vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, None)
+
+
+@jit
+def vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, u):
+    chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:limits[1][0]], chain, max_distance)
+    return vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
+
+
+VP_APF_PLUS = LawKernels(vp_apf_plus_step, vp_apf_plus_update, vp_apf_plus_update_disturbed)
 
 
 @jit

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from systems import kernels
 from systems.apf_common import ApfLawBase
 from systems.apf_params import TApfParams
@@ -24,6 +22,6 @@ class TApfController(ApfLawBase):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
                          backend=params.backend, inspector=inspector, goals_input=goals_input)
-        self._law, self._compiled_law = kernels.t_apf_law, kernels.t_apf_compiled  # Eq 9–14, systems/kernels.py
-        self._params = np.array([params.zeta, params.eta, params.p1, params.transpose_gain, params.clearance_floor,
-                                 params.pair_band, self._d, self._tol])
+        # Eq 9–14 (kernels.t_apf_law):
+        self._set_law(kernels.T_APF, [params.zeta, params.eta, params.p1, params.transpose_gain, params.clearance_floor,
+                                      params.pair_band, self._d, self._tol])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from systems import kernels
-from systems.apf_common import GOAL_ERROR_COLUMNS, MODE_COLUMNS, MODE_DISTURBED, ApfLawBase
+from systems.apf_common import ApfLawBase
 from systems.apf_params import VpApfParams
 
 
@@ -32,7 +32,8 @@ class VpApfController(ApfLawBase):
       Algorithm 1: if ‖q̇‖ < stall_speed while ‖e‖ ≥ goal tolerance, add a random joint speed of size
                  `disturbance_speed` to joints 1–3 (seeded: the same seed gives the same run).
 
-    The law is `kernels.vp_apf_law` (compiled); Algorithm 1 is `_finish`. The desired state integrates
+    The law is `kernels.vp_apf_law` (compiled), Algorithm 1's test `kernels.stalled_arms` and its
+    random speeds `_disturbance` (drawn here, for the arms the kernel says are stalled). The desired state integrates
     q̇ (limited to the joint velocity limits, direction kept, then to the position limits) at the
     control period. See `ApfLawBase` for ports, state and the geometry backends.
     """
@@ -44,23 +45,20 @@ class VpApfController(ApfLawBase):
                          backend=params.backend, inspector=inspector, goals_input=goals_input, memory=memory)
         self._P = params
         self._seed = int(seed)
-        self._law, self._compiled_law = kernels.vp_apf_law, kernels.vp_apf_compiled  # Eq 18–23, systems/kernels.py
-        self._params = np.array([params.zeta, params.p0, params.eta, params.n, params.p1, params.goal_factor_cap,
-                                 params.damping, params.clearance_floor, params.pair_band, self._d, self._tol,
-                                 params.stall_speed, params.disturbance_speed])
+        # Eq 18–23 (kernels.vp_apf_law), then Algorithm 1's test (kernels.stalled_arms):
+        self._set_law(kernels.VP_APF, [params.zeta, params.p0, params.eta, params.n, params.p1, params.goal_factor_cap,
+                                       params.damping, params.clearance_floor, params.pair_band, self._d, self._tol,
+                                       params.stall_speed, params.disturbance_speed])
         self._first_three = [a.v_indices[:3] for a in self._arms]
 
-    def _finish(self, context, qd, tel):
-        if self._P.disturbance_speed <= 0.0:
-            return
-        for k in range(2):
-            if tel[GOAL_ERROR_COLUMNS[k]] >= self._tol and kernels.stalled(qd, self._arm_of_v, k, self._P.stall_speed):
-                self._disturb(context, qd, tel, k)
-
-    def _disturb(self, context, qd, tel, k) -> None:
-        """Algorithm 1, step 6: escape a local minimum with a random disturbance on arm k's joints
-        1–3, drawn from (seed, step, arm) so that a run is reproducible."""
+    def _disturbance(self, context, stalled: int) -> np.ndarray:
+        """Algorithm 1, step 6: escape a local minimum with a random joint speed of size
+        `disturbance_speed` on joints 1–3 of each stalled arm k (bit k of `stalled`), drawn from
+        (seed, step, arm) so that a run is reproducible."""
+        u = np.zeros(self._nv)
         step = int(round(context.get_time() / self._dt))
-        u = np.random.default_rng((self._seed, step, k)).normal(size=3)
-        qd[self._first_three[k]] += self._P.disturbance_speed * u / np.linalg.norm(u)
-        tel[MODE_COLUMNS[k]] = MODE_DISTURBED
+        for k in range(2):
+            if stalled >> k & 1:
+                w = np.random.default_rng((self._seed, step, k)).normal(size=3)
+                u[self._first_three[k]] = self._P.disturbance_speed * w / np.linalg.norm(w)
+        return u

@@ -51,8 +51,6 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 
 from systems import kernels_plus
-from systems.apf_common import MODE_COLUMNS, MODE_DISTURBED
-from systems.kernels import TEL_UPDATE_TIME
 from systems.apf_params import VpApfPlusParams
 from systems.kernels_plus import (CLOSE, FLAG, MEMORY, PLANNING_TIME, REPLANS, SPEED, TIMER, YIELD_T0,  # noqa: F401
                                   YIELDED, YIELDING, S)
@@ -115,11 +113,10 @@ class VpApfPlusController(VpApfController):
         self._q0 = np.asarray(q0, dtype=float)
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
         P = params
-        self._params = np.r_[self._params[:11], [  # VP-APF's Eq 18–23 parameters, then ours:
+        self._set_law(kernels_plus.VP_APF_PLUS, np.r_[self._params[:11], [  # VP-APF's Eq 18–23 parameters, then ours:
             P.posture_gain, P.track_error, P.path_acceleration, P.critical_clearance, P.limit_band, P.limit_gain,
             P.circulation, P.watchdog_speed, P.watchdog_time, P.stall_speed, P.disturbance_speed, self._dt,
-            float(P.goal_posture), float(P.null_space), float(P.watchdog), P.damper_rate]]
-        self._no_disturbance = np.zeros(self._nv)
+            float(P.goal_posture), float(P.null_space), float(P.watchdog), P.damper_rate]], on_ee=self._on_ee)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self._direct_plan(self._q0, self._goals)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
@@ -273,31 +270,10 @@ class VpApfPlusController(VpApfController):
             mem[YIELDED] = plan.yielding
             mem[YIELD_T0] = t
 
-    # -- the update -------------------------------------------------------------------------------
-    def _update(self, context, discrete_state):
-        t0 = time.perf_counter()
-        q = self._state_port.Eval(context)[:self._nq]
-        plan = context.get_abstract_state(self._plan_index).get_value()
-        x = discrete_state.get_mutable_value(self._state_index)
-        desired, tel, mem = x[self._desired], x[self._telemetry], x[self._memory]
-        if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
-            geometry, step = (self._chain_arrays, self._bound), kernels_plus.vp_apf_plus_compiled
-        else:
-            geometry, step = self._geometry(context, q, tel), kernels_plus.vp_apf_plus_step
-        args = (q, desired, *geometry, self._mask, self._on_ee, plan.arrays, mem, self._params)
-        stalled_l, stalled_r, commanded = step(*args, self._no_disturbance, tel, self._limits, False)
-        if not commanded:
-            # Algorithm 1 (as VP-APF) for the stalled arms; the step is a function of its inputs, so it
-            # is simply asked again, from the same memory, with the disturbance (and then commands).
-            stalled = [k for k, s in enumerate((stalled_l, stalled_r)) if s]
-            u = np.zeros(self._nv)
-            for k in stalled:
-                self._disturb(context, u, tel, k)
-            mem[:] = context.get_discrete_state(self._state_index).get_value()[self._memory]
-            step(*args, u, tel, self._limits, True)
-            for k in stalled:
-                tel[MODE_COLUMNS[k]] = MODE_DISTURBED
-        tel[TEL_UPDATE_TIME] = (time.perf_counter() - t0) * 1e6
+    # -- the update (ApfLawBase's) ------------------------------------------------------------------
+    def _inputs(self, context) -> tuple:
+        """The law's inputs after the estimated state: the plan's two arrays (`Plan.arrays`)."""
+        return context.get_abstract_state(self._plan_index).get_value().arrays
 
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the

@@ -53,5 +53,34 @@ class TestSerialChains(unittest.TestCase):
             _check_against_plant(bad, st.plant, st.arms, self.law._mask, element_of_body, inspector, self.law._row)
 
 
+class TestLawTables(unittest.TestCase):
+    def test_packed_tables_unpack_into_the_same_arrays(self):
+        # What a law's update reads is packed once into two buffers (kernels.pack_law_tables) and
+        # unpacked inside the kernels (law_tables): every part comes back equal, in shape and value.
+        from systems.kernels import law_tables, limit_tables, pack_law_tables, pack_limits
+        rng = np.random.default_rng(3)
+        chain = (rng.normal(size=17), rng.integers(0, 9, size=11))
+        mask, prm = (rng.random((14, 12)) > 0.5).astype(float), rng.normal(size=13)
+        lim = (np.arange(12) // 6, rng.random(12) + 1.0, -rng.random(12), rng.random(12), 0.001, 12)
+        on_ee = rng.random(14) > 0.5
+        for chain_in, on_ee_in in ((chain, on_ee), (None, None)):
+            c, m, p, limits, bound, ee = law_tables(*pack_law_tables(chain_in, mask, prm, pack_limits(*lim), 0.35,
+                                                                     on_ee_in))
+            if chain_in is None:
+                self.assertEqual((len(c[0]), len(c[1])), (0, 0))
+                np.testing.assert_array_equal(ee, np.zeros(14))
+            else:
+                np.testing.assert_array_equal(c[0], chain[0])
+                np.testing.assert_array_equal(c[1], chain[1])
+                np.testing.assert_array_equal(ee, on_ee.astype(int))
+            np.testing.assert_array_equal(m, mask)
+            np.testing.assert_array_equal(p, prm)
+            self.assertEqual(bound, 0.35)
+            arm_of_v, v_limit, q_lower, q_upper, dt, nq = limit_tables(limits)
+            for got, want in zip((arm_of_v, v_limit, q_lower, q_upper), lim[:4]):
+                np.testing.assert_array_equal(got, want)
+            self.assertEqual((dt, nq), (0.001, 12))
+
+
 if __name__ == "__main__":
     unittest.main()

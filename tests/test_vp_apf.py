@@ -34,7 +34,7 @@ def step_at(sim, q, goals=None):
     elif goals is not None:
         raise ValueError("this law has no goals port (build it with goals_input=True)")
     x = law.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
-    return x[law._desired], x[law._telemetry]
+    return x[law._parts["desired_state"]], x[law._parts["telemetry"]]
 
 
 class TestVpApfSystem(unittest.TestCase):
