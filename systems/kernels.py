@@ -508,7 +508,8 @@ def disturb(qd, u, stalled, tel):
 def t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u):
     """T-APF (Eq 9–14) and the command; T-APF has no disturbance, so nothing is ever stalled."""
     _, mask, prm, limits, _, _ = law_tables(floats, ints)
-    desired, tel, _ = state_parts(x, limits[1][0])
+    _, _, _, _, _, nq = limit_tables(limits)
+    desired, tel, _ = state_parts(x, nq)
     qd = t_apf_law(goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, prm, tel)
     command_with(desired, qd, limits)
     return 0
@@ -516,8 +517,10 @@ def t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, flo
 
 @jit
 def t_apf_update(state, goals, x, floats, ints):
+    """The compiled path's T-APF update: the serial chains' geometry, then `t_apf_step`."""
     chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:limits[1][0]], chain, max_distance)
+    _, _, _, _, _, nq = limit_tables(limits)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:nq], chain, max_distance)
     return t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, None)
 
 
@@ -539,13 +542,16 @@ def vp_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, fl
 
 @jit
 def vp_apf_update(state, goals, x, floats, ints):
+    """The compiled path's VP-APF update: the serial chains' geometry, then `vp_apf_step`."""
     return vp_apf_update_disturbed(state, goals, x, floats, ints, None)
 
 
 @jit
 def vp_apf_update_disturbed(state, goals, x, floats, ints, u):
+    """`vp_apf_update` asked again with Algorithm 1's speeds u."""
     chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:limits[1][0]], chain, max_distance)
+    _, _, _, _, _, nq = limit_tables(limits)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:nq], chain, max_distance)
     return vp_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
 
 

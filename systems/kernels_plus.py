@@ -372,13 +372,16 @@ def vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l
 
 @jit
 def vp_apf_plus_update(state, plan_f, plan_i, x, floats, ints):
+    """The compiled path's vp_apf_plus update: the serial chains' geometry, then `vp_apf_plus_step`."""
     return vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, None)
 
 
 @jit
 def vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, u):
+    """`vp_apf_plus_update` asked again with Algorithm 1's speeds u."""
     chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:limits[1][0]], chain, max_distance)
+    _, _, _, _, _, nq = limit_tables(limits)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:nq], chain, max_distance)
     return vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
 
 

@@ -33,9 +33,9 @@ class VpApfController(ApfLawBase):
                  `disturbance_speed` to joints 1–3 (seeded: the same seed gives the same run).
 
     The law is `kernels.vp_apf_law` (compiled), Algorithm 1's test `kernels.stalled_arms` and its
-    random speeds `_disturbance` (drawn here, for the arms the kernel says are stalled). The desired state integrates
-    q̇ (limited to the joint velocity limits, direction kept, then to the position limits) at the
-    control period. See `ApfLawBase` for ports, state and the geometry backends.
+    random speeds `_disturbance` (drawn here, for the arms the kernel says are stalled). The desired
+    state integrates q̇ (limited to the joint velocity limits, direction kept, then to the position
+    limits) at the control period. See `ApfLawBase` for ports, state and the geometry backends.
     """
 
     def __init__(self, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
