@@ -516,11 +516,17 @@ def t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, flo
 
 
 @jit
-def t_apf_update(state, goals, x, floats, ints):
-    """The compiled path's T-APF update: the serial chains' geometry, then `t_apf_step`."""
+def chains_geometry(state, floats, ints):
+    """The compiled path's geometry of this step (`serial_chain_geometry` of the tables' chains)."""
     chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
     _, _, _, _, _, nq = limit_tables(limits)
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:nq], chain, max_distance)
+    return serial_chain_geometry(state[:nq], chain, max_distance)
+
+
+@jit
+def t_apf_update(state, goals, x, floats, ints):
+    """The compiled path's T-APF update: the serial chains' geometry, then `t_apf_step`."""
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = chains_geometry(state, floats, ints)
     return t_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, None)
 
 
@@ -549,9 +555,7 @@ def vp_apf_update(state, goals, x, floats, ints):
 @jit
 def vp_apf_update_disturbed(state, goals, x, floats, ints, u):
     """`vp_apf_update` asked again with Algorithm 1's speeds u."""
-    chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
-    _, _, _, _, _, nq = limit_tables(limits)
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:nq], chain, max_distance)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = chains_geometry(state, floats, ints)
     return vp_apf_step(state, goals, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
 
 

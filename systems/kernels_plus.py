@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from systems.kernels import (MODE_FREE, MODE_REACHED, MODE_REPULSING, LawKernels, _dot, _norm, add_damped_pinv,
-                             cholesky_solve3, command_with, gram, jit, law_tables, limit_tables, mark_disturbed,
-                             repulsion_speed, select_pairs, serial_chain_geometry, state_parts, telemetry,
+                             chains_geometry, cholesky_solve3, command_with, gram, jit, law_tables, limit_tables,
+                             mark_disturbed, repulsion_speed, select_pairs, state_parts, telemetry,
                              vp_apf_attraction, vp_apf_coefficients, witness_jacobian_into)
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
@@ -379,9 +379,7 @@ def vp_apf_plus_update(state, plan_f, plan_i, x, floats, ints):
 @jit
 def vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, u):
     """`vp_apf_plus_update` asked again with Algorithm 1's speeds u."""
-    chain, _, _, limits, max_distance, _ = law_tables(floats, ints)
-    _, _, _, _, _, nq = limit_tables(limits)
-    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = serial_chain_geometry(state[:nq], chain, max_distance)
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = chains_geometry(state, floats, ints)
     return vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
 
 
