@@ -82,7 +82,7 @@ class ArmClearanceMonitor(LeafSystem):
         if self._arm_geometry is not None:
             arms = self._arm_geometry
             pairs = [p for p in pairs if p.id_A in arms and p.id_B in arms]
-        output.SetAtIndex(0, min((p.distance for p in pairs), default=self._max_distance))
+        output.SetAtIndex(0, min([p.distance for p in pairs], default=self._max_distance))
         output.SetAtIndex(1, 0.0)
 
     def section_3_1_distance(self, query, context, error: Exception) -> float:

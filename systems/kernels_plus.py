@@ -4,7 +4,7 @@
 One update is `vp_apf_plus_law` (the reference along the plan, Eq 18–23 with the null-space terms,
 the joint-limit locking, the watchdog's timers, the circulation axes, Algorithm 1's disturbance
 drawn by the caller, the velocity damper), then `kernels.command` (`vp_apf_plus_step`), entered as
-`kernels`' laws are (`VP_APF_PLUS`, with the plan's two arrays as the step's inputs).
+`kernels`' laws are (`VP_APF_PLUS`, with the plan's table as the step's input).
 """
 
 from __future__ import annotations
@@ -319,42 +319,43 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
     return qd, stalled[0], stalled[1]
 
 
-def pack_plan(W, E, T, D, targets, flags) -> tuple:
-    """A plan's tables as the kernels' `plan` argument: two flat buffers (floats, integers), one
-    array fewer to unbox per call than each table on its own (`plan_tables` unpacks them)."""
-    floats = np.concatenate([W.ravel(), E.ravel(), T, D, targets.ravel()]).astype(float)
-    ints = np.concatenate([[W.shape[0], W.shape[1]], flags]).astype(np.int64)
-    return floats, ints
+def pack_plan(W, E, T, D, targets, flags) -> np.ndarray:
+    """A plan's tables as the kernels' `plan` argument: one flat buffer (K, nq and the three flags,
+    small integers held exactly as floats, then W, E, T, D and the targets): numba unboxes every
+    array argument of a call, about a microsecond each in the closed loop (`plan_tables` unpacks it)."""
+    return np.concatenate([[W.shape[0], W.shape[1]], flags, W.ravel(), E.ravel(), T, D,
+                           targets.ravel()]).astype(float)
 
 
 @jit
 def plan_tables(plan):
-    """(W, E, T, D, targets, flags) from `pack_plan`'s buffers (views; see `Plan`)."""
-    floats, ints = plan
-    K, nq = ints[0], ints[1]
-    i = 0
-    W = floats[i:i + K * nq].reshape((K, nq))
+    """(W, E, T, D, targets, flags) from `pack_plan`'s buffer (views, and the flags as integers; see
+    `Plan`)."""
+    K, nq = int(plan[0]), int(plan[1])
+    flags = (int(plan[2]), int(plan[3]), int(plan[4]))
+    i = 5
+    W = plan[i:i + K * nq].reshape((K, nq))
     i += K * nq
-    E = floats[i:i + 6 * K].reshape((K, 2, 3))
+    E = plan[i:i + 6 * K].reshape((K, 2, 3))
     i += 6 * K
-    T = floats[i:i + K - 1]
+    T = plan[i:i + K - 1]
     i += K - 1
-    D = floats[i:i + K]
+    D = plan[i:i + K]
     i += K
-    return W, E, T, D, floats[i:i + 6].reshape((2, 3)), ints[2:5]
+    return W, E, T, D, plan[i:i + 6].reshape((2, 3)), flags
 
 
 @jit
-def vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u):
+def vp_apf_plus_step(state, plan, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u):
     """`vp_apf_plus_law` and the command, with `kernels.vp_apf_step`'s contract: an arm stalled and no
     disturbance u yet, nothing is commanded and the memory is left as it was (the caller draws u
     and asks again). x's memory holds its current values on entry (Drake's discrete update starts
-    from a copy of the state) and its next ones on return; (plan_f, plan_i) is `Plan.arrays`
+    from a copy of the state) and its next ones on return; `plan` is `Plan.table`
     (`pack_plan`). Returns the stalled arms (bit k: arm k)."""
     _, mask, prm, limits, _, on_ee = law_tables(floats, ints)
     arm_of_v, _, q_lower, q_upper, _, nq = limit_tables(limits)
     desired, tel, mem = state_parts(x, nq)
-    W, E, T, D, targets, plan_flags = plan_tables((plan_f, plan_i))
+    W, E, T, D, targets, plan_flags = plan_tables(plan)
     mem_old = mem.copy()
     qd, stalled_l, stalled_r = vp_apf_plus_law(state[:nq], desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l,
                                                row_r, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old, mem,
@@ -371,16 +372,16 @@ def vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l
 
 
 @jit
-def vp_apf_plus_update(state, plan_f, plan_i, x, floats, ints):
+def vp_apf_plus_update(state, plan, x, floats, ints):
     """The compiled path's vp_apf_plus update: the serial chains' geometry, then `vp_apf_plus_step`."""
-    return vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, None)
+    return vp_apf_plus_update_disturbed(state, plan, x, floats, ints, None)
 
 
 @jit
-def vp_apf_plus_update_disturbed(state, plan_f, plan_i, x, floats, ints, u):
+def vp_apf_plus_update_disturbed(state, plan, x, floats, ints, u):
     """`vp_apf_plus_update` asked again with Algorithm 1's speeds u."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = chains_geometry(state, floats, ints)
-    return vp_apf_plus_step(state, plan_f, plan_i, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
+    return vp_apf_plus_step(state, plan, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, u)
 
 
 VP_APF_PLUS = LawKernels(vp_apf_plus_step, vp_apf_plus_update, vp_apf_plus_update_disturbed)

@@ -33,5 +33,6 @@ class QuinticTrajectory(LeafSystem):
         s = min(max(context.get_time() / self._T, 0.0), 1.0)
         pos = 10 * s**3 - 15 * s**4 + 6 * s**5
         vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / self._T
-        discrete_state.get_mutable_vector(self._index).SetFromVector(np.r_[self._q0 + pos * self._dq, vel * self._dq])
+        discrete_state.get_mutable_vector(self._index).SetFromVector(
+            np.concatenate((self._q0 + pos * self._dq, vel * self._dq)))
         discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6

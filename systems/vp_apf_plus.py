@@ -80,11 +80,11 @@ class Plan:
     kind: str
 
     flags: np.ndarray = field(init=False, repr=False)  # derived: (goal posture found, yielding arm, conflict)
-    arrays: tuple = field(init=False, repr=False)  # derived: the compiled update's `plan` (kernels_plus.pack_plan)
+    table: np.ndarray = field(init=False, repr=False)  # derived: the compiled update's `plan` (kernels_plus.pack_plan)
 
     def __post_init__(self):
         object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
-        object.__setattr__(self, "arrays", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets,
+        object.__setattr__(self, "table", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets,
                                                                   self.flags))
 
 
@@ -272,8 +272,8 @@ class VpApfPlusController(VpApfController):
 
     # -- the update (ApfLawBase's) ------------------------------------------------------------------
     def _inputs(self, context) -> tuple:
-        """The law's inputs after the estimated state: the plan's two arrays (`Plan.arrays`)."""
-        return context.get_abstract_state(self._plan_index).get_value().arrays
+        """The law's input after the estimated state: the plan's table (`Plan.table`)."""
+        return (context.get_abstract_state(self._plan_index).get_value().table,)
 
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
