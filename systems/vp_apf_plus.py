@@ -85,7 +85,7 @@ class Plan:
     def __post_init__(self):
         object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
         object.__setattr__(self, "table", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets,
-                                                                  self.flags))
+                                                                 self.flags))
 
 
 class VpApfPlusController(VpApfController):
