@@ -79,13 +79,11 @@ class Plan:
     conflict: bool
     kind: str
 
-    flags: np.ndarray = field(init=False, repr=False)  # derived: (goal posture found, yielding arm, conflict)
     table: np.ndarray = field(init=False, repr=False)  # derived: the compiled update's `plan` (kernels_plus.pack_plan)
 
     def __post_init__(self):
-        object.__setattr__(self, "flags", np.array([self.kind != "none", self.yielding, self.conflict], dtype=np.int64))
-        object.__setattr__(self, "table", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets,
-                                                                 self.flags))
+        flags = (self.kind != "none", self.yielding, self.conflict)  # goal posture found, yielding arm, conflict
+        object.__setattr__(self, "table", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets, flags))
 
 
 class VpApfPlusController(VpApfController):

@@ -81,6 +81,20 @@ class TestLawTables(unittest.TestCase):
                 np.testing.assert_array_equal(got, want)
             self.assertEqual((dt, nq), (0.001, 12))
 
+    def test_packed_plan_unpacks_into_the_same_arrays(self):
+        # vp_apf_plus's plan is one float buffer (kernels_plus.pack_plan), its flags held as floats:
+        # plan_tables gives back every table and the flags as integers (a yielding arm of −1 included).
+        from systems.kernels_plus import pack_plan, plan_tables
+        rng = np.random.default_rng(4)
+        K, nq = 7, 12
+        W, E, T = rng.normal(size=(K, nq)), rng.normal(size=(K, 2, 3)), rng.random(K - 1)
+        D, targets = rng.random(K), rng.normal(size=(2, 3))
+        for flags in ((True, -1, False), (False, 1, True)):
+            got = plan_tables(pack_plan(W, E, T, D, targets, flags))
+            for a, b in zip(got[:5], (W, E, T, D, targets)):
+                np.testing.assert_array_equal(a, b)
+            self.assertEqual(tuple(got[5]), tuple(int(f) for f in flags))
+
 
 if __name__ == "__main__":
     unittest.main()
