@@ -137,14 +137,13 @@ def task_scenario(base: Scenario, task: dict, method: str) -> Scenario:
 
 def _record(sim, metrics: dict, task: dict) -> dict:
     """Per-run record: the run's metrics plus path length, chatter and deadlock."""
-    from diagrams.metrics import ee_positions
     logs = sim.logs()
     plant = sim.station.plant
     nq = plant.num_positions()
     x = logs["state"].data()
     t = logs["state"].sample_times()
     dt = sim.scenario.control_period
-    ee = ee_positions(plant, sim.station.arms, x[:nq])
+    ee = sim.ee_positions()
     path = float(sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in ee.values()))
     v = x[nq:]
     jerk = np.diff(v, n=2, axis=1) / dt**2

@@ -64,12 +64,12 @@ def pid_stability(sim, t: np.ndarray, q_samples: np.ndarray) -> dict:
 def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     """The `--json` record of a run (keys documented in the README)."""
     sc, station = sim.scenario, sim.station
-    plant, arms = station.plant, station.arms
+    plant = station.plant
     logs = sim.logs()
     t = logs["state"].sample_times()
     x = logs["state"].data()
     nq = plant.num_positions()
-    ee = ee_positions(plant, arms, x[:nq])
+    ee = sim.ee_positions()
     goals = {"left": np.asarray(sc.goal_left), "right": np.asarray(sc.goal_right)}
     err = {s: np.linalg.norm(ee[s] - goals[s], axis=1) for s in goals}
     tol = sc.goal_tolerance

@@ -6,7 +6,7 @@ import contextlib
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -96,10 +96,13 @@ class Simulation:
     diagram: object
     simulator: Simulator
     visualizer: object = None
+    _ee: dict = field(default=None, init=False, repr=False)  # `ee_positions`, once per run
+
 
     def run(self, duration: float | None = None) -> dict:
         """Advance to `duration` (the scenario's by default) and return the run's metrics."""
         duration = self.scenario.duration if duration is None else duration
+        self._ee = None
         if self.visualizer is not None:
             self.visualizer.StartRecording(False)
         with _quiet_c_stdout():
@@ -169,6 +172,16 @@ class Simulation:
     def logs(self) -> dict:
         ctx = self.simulator.get_context()
         return {k: lg.FindLog(ctx) for k, lg in self.station.loggers.items()}
+
+    def ee_positions(self) -> dict:
+        """{arm name: (N, 3)} end-effector positions [m] at every logged state sample of the run
+        (`metrics.ee_positions`), computed once after the run: the metrics and the benchmark's record
+        both read them."""
+        if self._ee is None:
+            from diagrams.metrics import ee_positions
+            x = self.logs()["state"].data()
+            self._ee = ee_positions(self.station.plant, self.station.arms, x[:self.station.plant.num_positions()])
+        return self._ee
 
 
 def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True, goals_input: bool = False) -> Simulation:

@@ -82,6 +82,26 @@ class TestScenarios(unittest.TestCase):
                     self.assertTrue(np.all(q >= arm.q_lower[:, None] - 1e-12) and np.all(q <= arm.q_upper[:, None] + 1e-12))
 
 
+class TestEndEffectorPositions(unittest.TestCase):
+    def test_computed_once_per_run_from_the_logged_states(self):
+        # The metrics and the benchmark's record read the same positions (Simulation.ee_positions),
+        # the plant's at every logged state, and a second run computes them again.
+        from diagrams.metrics import ee_positions
+        sim, m = run("paper", "vp_apf", duration=0.2)
+        ee = sim.ee_positions()
+        self.assertIs(sim.ee_positions(), ee)
+        x = sim.logs()["state"].data()
+        fresh = ee_positions(sim.station.plant, sim.station.arms, x[:sim.station.plant.num_positions()])
+        for side in ("left", "right"):
+            np.testing.assert_array_equal(ee[side], fresh[side])
+            self.assertEqual(ee[side].shape, (x.shape[1], 3))
+        goal = np.asarray(sim.scenario.goal_left)
+        self.assertAlmostEqual(float(np.linalg.norm(ee["left"][-1] - goal)), m["goal_error_m"]["left"], places=6)
+        sim.run(0.4)
+        self.assertIsNot(sim.ee_positions(), ee)
+        self.assertEqual(sim.ee_positions()["left"].shape[0], sim.logs()["state"].data().shape[1])
+
+
 class TestStartInsideTheSafetyDistance(unittest.TestCase):
     """From a start 1 cm inside d, every avoiding law moves the arms apart and never closer than they
     started (1 mm tolerance)."""
