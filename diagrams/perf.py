@@ -18,7 +18,8 @@ state through a C++ TrajectorySource, i.e. the plant's cost for the motion the l
 move and come close, `hold`'s stand still), so that wall(vp_apf) − wall(replay) is what the law
 itself costs the loop. And `floor[vp_apf]`: an instrument in vp_apf's place that reads its ports and
 writes its state as vp_apf does, and computes nothing (it replays vp_apf's recorded desired state):
-the least any Python LeafSystem with a periodic update costs here.
+the least any Python LeafSystem with a periodic update costs here (`split.wall_floor_over_replay`,
+target 2's floor).
 
 Timings are measurements of this machine and are never asserted in a test.
 """
@@ -171,6 +172,9 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
         "law_cost_per_update_us": round((vp["wall_time_s"]["median"] - rp["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "motion_cost_per_update_us": round((rp["wall_time_s"]["median"] - ho["wall_time_s"]["median"]) / n_updates * 1e6, 1),
         "floor_step_median_us": M[FLOOR]["step_median_us"]["median"],
+        # Target 2's floor: a Python update that computes nothing, against the same replay (pydrake's
+        # dispatch of the update, its ports and its logged state).
+        "wall_floor_over_replay": round(M[FLOOR]["wall_time_s"]["median"] / rp["wall_time_s"]["median"], 3),
         # How much the machine drifted: the slowest over the fastest of `hold`'s repeats.
         "hold_wall_max_over_min": round(ho["wall_time_s"]["max"] / ho["wall_time_s"]["min"], 3),
     }

@@ -20,7 +20,9 @@ class TestPerf(unittest.TestCase):
         # The replay baseline follows vp_apf's own motion: the plant's share of the closed loop.
         self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_hold",
                                            "law_cost_per_update_us", "motion_cost_per_update_us",
-                                           "floor_step_median_us", "hold_wall_max_over_min"})
+                                           "floor_step_median_us", "wall_floor_over_replay",
+                                           "hold_wall_max_over_min"})
+        self.assertGreater(r["split"]["wall_floor_over_replay"], 0.0)
         self.assertEqual(r["split"]["hold_wall_max_over_min"], 1.0)
         self.assertGreater(r["split"]["wall_vp_apf_over_hold"], 0.0)
 
