@@ -98,7 +98,6 @@ class Simulation:
     visualizer: object = None
     _ee: dict = field(default=None, init=False, repr=False)  # `ee_positions`, once per run
 
-
     def run(self, duration: float | None = None) -> dict:
         """Advance to `duration` (the scenario's by default) and return the run's metrics."""
         duration = self.scenario.duration if duration is None else duration
@@ -161,7 +160,7 @@ class Simulation:
                 peers.clear()
             if not type(system).__module__.startswith("pydrake"):  # ours: a Python LeafSystem
                 attributes.clear()
-        self.simulator = self.diagram = self.controller = self.station = self.visualizer = None
+        self.simulator = self.diagram = self.controller = self.station = self.visualizer = self._ee = None
 
     def __enter__(self) -> "Simulation":
         return self
