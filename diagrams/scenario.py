@@ -5,11 +5,13 @@ scenarios live in `models/scenarios/NAME.yaml`; `run_sim.py --scenario-file PATH
 """
 
 
+import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from systems.apf_params import DiffIkParams, TApfParams, VpApfParams, VpApfPlusParams
 
@@ -122,11 +124,54 @@ def load_scenario(name=None, path=None) -> Scenario:
         raise ScenarioError(f"scenario file {path.name} holds no settings (it is empty; the keys are those of "
                             "models/scenarios/paper.yaml)")
     try:
+        data = yaml_load(data=text)
+        if isinstance(data, dict):
+            _check_shapes(data, Scenario)
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
         raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
     validate(scenario)
     return scenario
+
+
+def _is_number(x, convert=float) -> bool:
+    """What yaml_load_typed takes for a number: a YAML number, or a string that `convert` takes."""
+    if isinstance(x, bool):
+        return False
+    if isinstance(x, (int, float)):
+        return True
+    if isinstance(x, str):
+        try:
+            convert(x)
+        except ValueError:
+            return False
+        return True
+    return False
+
+
+def _check_shapes(data: dict, schema, prefix: str = "") -> None:
+    """Refuse, naming the field, the values whose shape yaml_load_typed refuses without naming it (a
+    parameter block that is not a mapping, a number or a list of numbers that is not one); the rest
+    (unknown keys, booleans, strings, non-integral integers) it names itself."""
+    types = typing.get_type_hints(schema)
+    for key, value in data.items():
+        kind, name = types.get(key), f"{prefix}{key}"
+        if kind is None:
+            continue
+        if dataclasses.is_dataclass(kind):
+            if not isinstance(value, dict):
+                example = dataclasses.fields(kind)[0]
+                raise ValueError(f"{name} must be a mapping of its fields (such as {example.name}: "
+                                 f"{example.default}), got {value!r}")
+            _check_shapes(value, kind, name + ".")
+        elif typing.get_origin(kind) is list:
+            if not isinstance(value, list):
+                raise ValueError(f"{name} must be a list of numbers, got {value!r}")
+            for i, x in enumerate(value):
+                if not _is_number(x):
+                    raise ValueError(f"{name}[{i}] must be a number, got {x!r}")
+        elif kind in (float, int) and isinstance(value, str) and not _is_number(value, kind):
+            raise ValueError(f"{name} must be {'a number' if kind is float else 'an integer'}, got {value!r}")
 
 
 def _finite(name: str, xs, n: int) -> None:

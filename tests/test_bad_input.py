@@ -104,6 +104,30 @@ class TestRefusedSettings(unittest.TestCase):
                     self.assertOneLineError(["--scenario-file", self._file(d, text)], "s.yaml holds no settings")
             self.assertOneLineError(["--scenario-file", self._file(d, "method: hold\nbogus: 1\n")], "bogus")
 
+    def test_a_value_of_the_wrong_shape_is_named(self):
+        """Where yaml_load_typed's own message would be the bare value ("3") or a character of it
+        ("could not convert string to float: 'a'"), the error names the field."""
+        cases = {"vp_apf: 3\n": "vp_apf must be a mapping of its fields (such as zeta: 6.0), got 3",
+                 "vp_apf:\n": "vp_apf must be a mapping of its fields",
+                 "vp_apf_plus: [1, 2]\n": "vp_apf_plus must be a mapping of its fields",
+                 "vp_apf: {zeta: abc}\n": "vp_apf.zeta must be a number, got 'abc'",
+                 "pid: {bandwidth: fast}\n": "pid.bandwidth must be a number, got 'fast'",
+                 "seed: abc\n": "seed must be an integer, got 'abc'",
+                 "goal_left: abc\n": "goal_left must be a list of numbers, got 'abc'",
+                 "goal_left: 3\n": "goal_left must be a list of numbers, got 3",
+                 "q0_right:\n": "q0_right must be a list of numbers, got None",
+                 "goal_right: [0.1, abc, 0.2]\n": "goal_right[1] must be a number, got 'abc'",
+                 "goal_right: [0.1, [0.2], 0.3]\n": "goal_right[1] must be a number, got [0.2]",
+                 "goal_right: [0.1, true, 0.3]\n": "goal_right[1] must be a number, got True"}
+        with tempfile.TemporaryDirectory() as d:
+            for text, needle in cases.items():
+                with self.subTest(text=text):
+                    self.assertOneLineError(["--scenario-file", self._file(d, text)], f"s.yaml: {needle}")
+            # What yaml_load_typed takes stays taken: numbers written as strings.
+            rc, out, err = main("--scenario-file", self._file(d, 'vp_apf: {zeta: "6.0"}\nseed: "3"\nmethod: hold\n'),
+                                "--duration", "0.02")
+            self.assertEqual(rc, 0, err)
+
     def test_a_failed_run_keeps_an_earlier_json(self):
         with tempfile.TemporaryDirectory() as d:
             out = Path(d) / "m.json"
