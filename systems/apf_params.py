@@ -10,11 +10,19 @@ import math
 from dataclasses import dataclass, fields
 
 
+# The parameters where .inf has a meaning (their docstrings): every other one must be finite (an
+# infinite gain makes the first command NaN).
+MAY_BE_INFINITE = ("goal_factor_cap", "pair_band")
+
+
 def _check(obj, prefix: str, nonneg: tuple[str, ...], positive: tuple[str, ...]) -> None:
     for f in fields(obj):
         x = getattr(obj, f.name)
-        if isinstance(x, (int, float)) and math.isnan(x) or (isinstance(x, float) and x == -math.inf):
-            raise ValueError(f"{prefix}.{f.name} is not finite: {x}")
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            continue
+        if math.isnan(x) or x == -math.inf or (x == math.inf and f.name not in MAY_BE_INFINITE):
+            raise ValueError(f"{prefix}.{f.name} is not finite: {x}"
+                             + (f" (only {' and '.join(MAY_BE_INFINITE)} may be .inf)" if x == math.inf else ""))
         if f.name in positive and not x > 0:
             raise ValueError(f"{prefix}.{f.name} must be positive, got {x}")
         if f.name in nonneg and x < 0:

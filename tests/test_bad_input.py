@@ -128,6 +128,23 @@ class TestRefusedSettings(unittest.TestCase):
                                 "--duration", "0.02")
             self.assertEqual(rc, 0, err)
 
+    def test_an_infinite_gain_is_refused_before_the_run(self):
+        """An infinite gain made the first command NaN (exit 1, "NaN in the actuation input port"); it is
+        bad input. The two parameters where .inf has a meaning still take it."""
+        with tempfile.TemporaryDirectory() as d:
+            for text, needle in (("vp_apf: {zeta: .inf}\n", "vp_apf.zeta is not finite"),
+                                 ("method: t_apf\nt_apf: {transpose_gain: .inf}\n", "t_apf.transpose_gain is not finite"),
+                                 ("vp_apf_plus: {n: .inf}\n", "vp_apf_plus.n is not finite"),
+                                 ("diffik_qp: {k_vx: .inf}\n", "diffik_qp.k_vx is not finite")):
+                with self.subTest(text=text):
+                    self.assertOneLineError(["--scenario-file", self._file(d, text)], needle)
+            self.assertOneLineError(["bench", "--n", "1", "--set", "vp_apf.eta=inf"], "vp_apf.eta is not finite")
+            for text in ("vp_apf: {pair_band: .inf, goal_factor_cap: .inf}\n",
+                         "method: vp_apf_plus\nvp_apf_plus: {pair_band: .inf}\n"):
+                with self.subTest(text=text):
+                    rc, out, err = main("--scenario-file", self._file(d, text), "--duration", "0.05")
+                    self.assertEqual(rc, 0, err)
+
     def test_a_failed_run_keeps_an_earlier_json(self):
         with tempfile.TemporaryDirectory() as d:
             out = Path(d) / "m.json"
