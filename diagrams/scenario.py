@@ -197,6 +197,9 @@ def validate(s: Scenario) -> None:
     for name in ("duration", "control_period", "time_step", "goal_tolerance", "quintic_move_time"):
         _positive(name, getattr(s, name))
     _positive("safety_distance", s.safety_distance, allow_zero=True)
+    if s.left_model == s.right_model:
+        raise ScenarioError(f"left_model and right_model are both {s.left_model!r}: the two arms are two model "
+                            "instances of the robot")
     if s.control_period < s.time_step - 1e-12:
         raise ScenarioError(f"control_period {s.control_period} is shorter than time_step {s.time_step}")
     for name, period, most in (("control_period", s.control_period, MAX_UPDATES), ("time_step", s.time_step, MAX_STEPS)):

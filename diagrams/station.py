@@ -24,6 +24,7 @@ from diagrams.scenario import Scenario, ScenarioError
 from systems.clearance_monitor import ArmClearanceMonitor
 
 PACKAGE_XML = Path(__file__).resolve().parent.parent / "models" / "vp_apf_dual_arm" / "package.xml"
+REMOTE_PACKAGE = "drake_models"  # in pydrake's default package map, fetched from the network
 SIDES = ("left", "right")
 
 
@@ -48,7 +49,10 @@ def add_robot(plant, scenario: Scenario) -> list:
     `scenario.robot` is a URL (package://vp_apf_dual_arm/... is ours) or a file path; a package.xml
     beside the file (as `models.generate --out DIR` writes) is registered too."""
     parser = Parser(plant)
-    parser.package_map().AddPackageXml(str(PACKAGE_XML))
+    packages = parser.package_map()
+    if packages.Contains(REMOTE_PACKAGE):  # Drake downloads it on first use: never at run time here
+        packages.Remove(REMOTE_PACKAGE)
+    packages.AddPackageXml(str(PACKAGE_XML))
     try:
         if "://" in scenario.robot:
             return parser.AddModelsFromUrl(scenario.robot)
@@ -58,7 +62,11 @@ def add_robot(plant, scenario: Scenario) -> list:
             parser.package_map().AddPackageXml(str(own))
         return parser.AddModels(str(path))
     except Exception as e:
-        raise ScenarioError(f"cannot load robot {scenario.robot!r}: {str(e).splitlines()[0]}") from None
+        why = str(e).splitlines()[0]
+        if REMOTE_PACKAGE in why:
+            why = (f"package://{REMOTE_PACKAGE} is downloaded by Drake on first use, which this project never does "
+                   "at run time; give the robot's files as a local path")
+        raise ScenarioError(f"cannot load robot {scenario.robot!r}: {why}") from None
 
 
 def arm_handles(plant, scenario: Scenario) -> tuple[ArmHandles, ArmHandles]:

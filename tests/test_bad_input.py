@@ -145,6 +145,27 @@ class TestRefusedSettings(unittest.TestCase):
                     rc, out, err = main("--scenario-file", self._file(d, text), "--duration", "0.05")
                     self.assertEqual(rc, 0, err)
 
+    def test_a_remote_package_is_refused_not_downloaded(self):
+        """pydrake's default package map fetches package://drake_models from the network on first use
+        (a slow failure offline, and a download at run time otherwise): refused, as a URL or inside a
+        model file, with no download tried."""
+        with tempfile.TemporaryDirectory() as d:
+            urdf = Path(d) / "r.urdf"
+            urdf.write_text('<?xml version="1.0"?>\n<robot name="r"><link name="a"><visual><geometry><mesh '
+                            'filename="package://drake_models/iiwa_description/meshes/x.obj"/></geometry></visual>'
+                            '</link></robot>\n')
+            for robot in ("package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf", str(urdf)):
+                with self.subTest(robot=robot):
+                    rc, _, err = main("--scenario-file", self._file(d, f"robot: {robot}\n"))
+                    self.assertEqual(rc, 2, err)
+                    self.assertEqual(len(err.strip().splitlines()), 1, err)  # no "Downloading ..." line
+                    self.assertIn("package://drake_models is downloaded by Drake on first use", err)
+
+    def test_one_model_for_both_arms_is_refused(self):
+        from diagrams.scenario import ScenarioError, validate
+        with self.assertRaisesRegex(ScenarioError, "left_model and right_model are both 'right'"):
+            validate(Scenario(left_model="right"))  # it ran into SceneGraph's queries on one arm's own pairs
+
     def test_a_failed_run_keeps_an_earlier_json(self):
         with tempfile.TemporaryDirectory() as d:
             out = Path(d) / "m.json"
