@@ -156,6 +156,9 @@ def summary(m: dict, json_path: Path | None = None) -> str:
             lines.append((f"{side} arm", f"not reached: {m['goal_error_m'][side]:.3f} m from its goal"))
     if m.get("yielded"):
         lines.append(("yielded", f"the {m['yielded']} arm gave way"))
+    if m.get("qp_failure_steps"):
+        lines.append(("QP failed", f"at {m['qp_failure_steps']} of {m['iterations']} updates (Drake's QP did not "
+                                   "solve; it commanded zero velocity)"))
     step = m.get("controller_step_us")
     simulated = f"{m['sim_time_s']:.1f}" if m["sim_time_s"] >= 1.0 else f"{m['sim_time_s']:.3g}"  # 0.05 s, not 0.1
     lines.append(("iterations", f"{m['iterations']} ({simulated} s simulated in {m['wall_time_s']:.2f} s"

@@ -48,7 +48,23 @@ def _drake_info_hidden():
         log.setLevel(level)
 
 
+class _QpFailedCounted(logging.Filter):
+    """Drops Drake's "QP failed to solve, returning zero velocity; the violated constraints were ..."
+    warning, a line of a kilobyte or more at every update where the QP is infeasible (2000 lines in a
+    10 s run that starts inside d). `DiffIkIntegrator` counts those updates (`qp_failure_steps`, in the
+    run's JSON, the summary and the bench's table)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("QP failed to solve")
+
+
+_QP_FAILED = _QpFailedCounted()
+
+
 def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffIkIntegrator:
+    log = logging.getLogger("drake")
+    if _QP_FAILED not in log.filters:
+        log.addFilter(_QP_FAILED)
     P = scenario.diffik_qp
     checker, arms = make_collision_checker(scenario)
     plant = checker.plant()

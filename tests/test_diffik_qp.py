@@ -27,19 +27,15 @@ class TestDiffIkQp(unittest.TestCase):
     def test_qp_failures_are_counted_in_the_context(self):
         """From a start inside d (0.5 m apart, d = 0.55 m) Drake's QP is infeasible at every update:
         each of the 40 updates of 0.2 s is counted, in the glue's discrete state, so a fresh context
-        of the same system counts none."""
-        import logging
+        of the same system counts none; Drake's warning of each (a kilobyte line) is not printed."""
         sc = load_scenario("paper")
         sc.method, sc.duration, sc.safety_distance = "diffik_qp", 0.2, 0.55
-        log = logging.getLogger("drake")
-        level = log.level
-        log.setLevel(logging.ERROR)  # Drake warns once per failed solve
-        try:
-            sim = build_simulation(sc)
+        sim = build_simulation(sc)
+        with self.assertNoLogs("drake", level="WARNING"):
             m = sim.run()
-        finally:
-            log.setLevel(level)
         self.assertEqual(m["qp_failure_steps"], 40)
+        from run_sim import summary
+        self.assertIn("QP failed     at 40 of 40 updates", summary(m))
         self.assertEqual(sim.controller.qp_failure_steps(sim.controller.CreateDefaultContext()), 0)
 
     def test_uses_drakes_class(self):
