@@ -132,8 +132,11 @@ def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
     q0 = np.zeros(plant.num_positions())
     for arm, q in zip(arms, (scenario.q0_left, scenario.q0_right)):
         q = np.asarray(q, dtype=float)
-        if np.any(q < arm.q_lower) or np.any(q > arm.q_upper):
-            raise ScenarioError(f"q0_{arm.name} {list(q)} is outside the joint limits")
+        outside = np.flatnonzero((q < arm.q_lower) | (q > arm.q_upper))
+        if len(outside):
+            j = int(outside[0])
+            raise ScenarioError(f"q0_{arm.name} {q.tolist()} is outside the joint limits: joint {j + 1} at {q[j]:g} rad, "
+                                f"limits [{arm.q_lower[j]:.4g}, {arm.q_upper[j]:.4g}] rad")
         q0[arm.q_indices] = q
     return q0
 

@@ -161,6 +161,12 @@ class TestRefusedSettings(unittest.TestCase):
                     self.assertEqual(len(err.strip().splitlines()), 1, err)  # no "Downloading ..." line
                     self.assertIn("package://drake_models is downloaded by Drake on first use", err)
 
+    def test_a_start_outside_the_joint_limits_names_the_joint(self):
+        with tempfile.TemporaryDirectory() as d:
+            self.assertOneLineError(["--scenario-file", self._file(d, "q0_right: [0, 0, 3.5, 0, 0, 0]\n")],
+                                    "q0_right [0.0, 0.0, 3.5, 0.0, 0.0, 0.0] is outside the joint limits: joint 3 at "
+                                    "3.5 rad, limits [")
+
     def test_one_model_for_both_arms_is_refused(self):
         from diagrams.scenario import ScenarioError, validate
         with self.assertRaisesRegex(ScenarioError, "left_model and right_model are both 'right'"):
