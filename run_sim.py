@@ -178,6 +178,8 @@ def _writable(path: Path | None, option: str, folder: bool = False) -> None:
     before any simulation starts, so that a long run is not lost at its end."""
     if path is None:
         return
+    if str(path) == "-":  # not stdout: it would be a file named "-" in the current folder
+        raise ScenarioError(f"{option} '-': give a path (to print a run's metrics, use --format json)")
     target = path if folder else path.parent
     if not folder and path.is_dir():
         raise ScenarioError(f"{option} {str(path)!r} is a folder, not a file")
@@ -207,7 +209,9 @@ def _write_json(path: Path, data) -> None:
 def _replay_meshcat(live: bool = False):
     """A Meshcat on localhost only: --meshcat takes the first free port of 7000–7099, a recording any free port."""
     from pydrake.geometry import Meshcat, MeshcatParams
-    return Meshcat(MeshcatParams(host="localhost", port=None if live else 0))
+    from diagrams.drake_log import drake_info_hidden
+    with drake_info_hidden():  # Drake's "Meshcat listening ..." line: --meshcat prints the URL itself
+        return Meshcat(MeshcatParams(host="localhost", port=None if live else 0))
 
 
 def run_single(args) -> int:

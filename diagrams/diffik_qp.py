@@ -4,7 +4,6 @@ CollisionConstraint through a SceneGraphCollisionChecker over both arms. Only gl
 
 from __future__ import annotations
 
-import contextlib
 import logging
 
 import numpy as np
@@ -16,6 +15,7 @@ from pydrake.planning import DofMask, JointLimits, RobotDiagramBuilder, SceneGra
 from pydrake.systems.framework import BusValue
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, MatrixGain
 
+from diagrams.drake_log import drake_info_hidden
 from diagrams.scenario import Scenario
 from diagrams.station import DualArmStation, load_dual_arm, selection
 from systems.diffik_integrator import DiffIkIntegrator
@@ -28,24 +28,11 @@ def make_collision_checker(scenario: Scenario):
     rb = RobotDiagramBuilder(time_step=0.0)
     arms = load_dual_arm(rb.plant(), rb.scene_graph(), scenario)
     model = rb.Build()
-    with _drake_info_hidden():
+    with drake_info_hidden():
         checker = SceneGraphCollisionChecker(model=model, robot_model_instances=[a.instance for a in arms],
                                              edge_step_size=0.05, env_collision_padding=0.0,
                                              self_collision_padding=0.0)
     return checker, arms
-
-
-@contextlib.contextmanager
-def _drake_info_hidden():
-    """The checker logs "Allocating contexts to support implicit context parallelism" at INFO when it
-    is built (every vp_apf_plus and diffik_qp run): not a line for the user's console. Warnings pass."""
-    log = logging.getLogger("drake")
-    level = log.level
-    log.setLevel(max(level, logging.WARNING))
-    try:
-        yield
-    finally:
-        log.setLevel(level)
 
 
 class _QpFailedCounted(logging.Filter):

@@ -74,6 +74,9 @@ class TestRefusedSettings(unittest.TestCase):
             self.assertOneLineError(["bench", "--seed", "-1"], "--seed")
             self.assertOneLineError(["bench", "--duration", "inf"], "duration")
             self.assertOneLineError(["perf", "--json", str(blocker / "p.json")], "is a file")
+        for args in (["--json", "-"], ["--record", "-"], ["bench", "--json", "-"], ["compare", "--plots", "-"]):
+            with self.subTest(args=args):  # not a file named "-" in the current folder
+                self.assertOneLineError(args, f"{args[-2]} '-': give a path")
 
     @unittest.skipUnless(Path("/proc/self").is_dir(), "needs Linux's /proc")
     def test_a_folder_that_takes_no_files_is_refused_before_the_run(self):

@@ -191,5 +191,24 @@ class TestMeshcat(unittest.TestCase):
             html = out.read_text()
         self.assertIn("meshcat", html.lower())
         self.assertGreater(len(html), 100_000)
-        self.assertIn("localhost", r.stderr + r.stdout)  # the server listened on localhost only
-        self.assertNotIn("0.0.0.0", r.stderr + r.stdout)
+        self.assertEqual(r.stderr.strip(), "")  # not Drake's "Meshcat listening for connections at ..."
+
+    def test_the_replay_server_listens_on_localhost_only(self):
+        import socket
+        import run_sim
+        meshcat = run_sim._replay_meshcat()
+        url = meshcat.web_url()
+        self.assertRegex(url, r"^http://localhost:\d+$")
+        port = int(url.rsplit(":", 1)[1])
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            probe.connect(("10.255.255.255", 1))  # no packet is sent: this only picks the outward address
+            outward = probe.getsockname()[0]
+        except OSError:
+            outward = None
+        finally:
+            probe.close()
+        if outward and not outward.startswith("127."):
+            with self.assertRaises(OSError):
+                socket.create_connection((outward, port), timeout=2).close()
