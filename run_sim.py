@@ -318,6 +318,9 @@ def run_bench_cli(args) -> int:
         raise ScenarioError("--n and --workers must be at least 1")
     if args.seed < 0:
         raise ScenarioError(f"--seed must be non-negative, got {args.seed}")
+    twice = sorted({m for m in args.methods if args.methods.count(m) > 1})
+    if twice:
+        raise ScenarioError(f"--methods names {', '.join(twice)} more than once")
     from diagrams.scenario import Scenario
     validate(Scenario(duration=args.duration))  # a finite, positive --duration within the update limit
     try:

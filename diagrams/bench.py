@@ -184,6 +184,8 @@ def parse_settings(items) -> tuple:
         block, dot, name = key.partition(".")
         if not sep or not dot:
             raise ValueError(f"--set {item!r}: expected BLOCK.FIELD=VALUE")
+        if any(f"{b}.{f}" == key for b, f, _ in out):
+            raise ValueError(f"--set {item!r}: {key} is already set")
         if block not in PARAMETER_BLOCKS:
             raise ValueError(f"--set {item!r}: no parameter block {block!r} (one of {', '.join(PARAMETER_BLOCKS)})")
         params = getattr(Scenario(), block)
@@ -319,7 +321,11 @@ def parse_grid(items, settings=()) -> tuple:
             parsed = [parse_settings([f"{key}={v}"])[0] for v in values]
         except ValueError as e:
             raise ValueError(str(e).replace("--set", "--grid", 1)) from None
-        out.append((parsed[0][0], parsed[0][1], tuple(p[2] for p in parsed)))
+        swept = tuple(p[2] for p in parsed)
+        twice = [text for i, (v, text) in enumerate(zip(swept, values)) if v in swept[:i]]
+        if twice:
+            raise ValueError(f"--grid {item!r}: the value {twice[0]} is given more than once")
+        out.append((parsed[0][0], parsed[0][1], swept))
     return tuple(out)
 
 

@@ -180,6 +180,9 @@ class TestDaskAndGrid(unittest.TestCase):
                                   (["--grid", "nosuch.zeta=1"], "no parameter block 'nosuch'"),
                                   (["--grid", "vp_apf.zeta"], "expected BLOCK.FIELD=V1,V2"),
                                   (["--set", "vp_apf.zeta=3", "--grid", "vp_apf.zeta=1,2"], "already swept or set"),
+                                  (["--grid", "vp_apf.zeta=1,2,1.0"], "the value 1.0 is given more than once"),
+                                  (["--set", "vp_apf.zeta=1", "--set", "vp_apf.zeta=2"], "vp_apf.zeta is already set"),
+                                  (["--methods", "t_apf", "quintic", "t_apf"], "--methods names t_apf more than once"),
                                   (["--dask", "nowhere"], "expected `local` or a scheduler address"),
                                   (["--dask", "tcp://127.0.0.1:9"], "cannot reach the scheduler")):
                 with self.subTest(extra):
