@@ -203,7 +203,8 @@ def parse_settings(items) -> tuple:
             else:
                 value = type(current)(text)
         except ValueError:
-            raise ValueError(f"--set {item!r}: {text!r} is not a {type(current).__name__}") from None
+            kind = {bool: "true or false", float: "a number", int: "an integer"}.get(type(current), "a string")
+            raise ValueError(f"--set {item!r}: {text!r} is not {kind}") from None
         setattr(params, name, value)
         try:
             params.validate(prefix=block)
