@@ -135,11 +135,12 @@ def load_scenario(name=None, path=None) -> Scenario:
 
 
 def _is_number(x, convert=float) -> bool:
-    """What yaml_load_typed takes for a number: a YAML number, or a string that `convert` takes."""
+    """What yaml_load_typed takes for a number: a YAML number (an integral one for an int), or a
+    string that `convert` takes."""
     if isinstance(x, bool):
         return False
     if isinstance(x, (int, float)):
-        return True
+        return convert is float or float(x).is_integer()
     if isinstance(x, str):
         try:
             convert(x)
@@ -149,10 +150,23 @@ def _is_number(x, convert=float) -> bool:
     return False
 
 
+_TAKES = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+
+
+def _shown(x) -> str:
+    """A YAML value as the file spells it (true, not Python's True; an empty value as nothing)."""
+    if x is None:
+        return "nothing"
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    return repr(x)
+
+
 def _check_shapes(data: dict, schema, prefix: str = "") -> None:
-    """Refuse, naming the field, the values whose shape yaml_load_typed refuses without naming it (a
-    parameter block that is not a mapping, a number or a list of numbers that is not one); the rest
-    (unknown keys, booleans, strings, non-integral integers) it names itself."""
+    """Refuse a value that yaml_load_typed would refuse, in one message form that names the field
+    with its block and index (yaml_load_typed names only the last key, and for some values nothing:
+    a block that is not a mapping gave the bare value, a word in a list of numbers one character of
+    it). Unknown keys are left to yaml_load_typed, whose message names them."""
     types = typing.get_type_hints(schema)
     for key, value in data.items():
         kind, name = types.get(key), f"{prefix}{key}"
@@ -162,16 +176,19 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
             if not isinstance(value, dict):
                 example = dataclasses.fields(kind)[0]
                 raise ValueError(f"{name} must be a mapping of its fields (such as {example.name}: "
-                                 f"{example.default}), got {value!r}")
+                                 f"{example.default}), got {_shown(value)}")
             _check_shapes(value, kind, name + ".")
         elif typing.get_origin(kind) is list:
             if not isinstance(value, list):
-                raise ValueError(f"{name} must be a list of numbers, got {value!r}")
+                raise ValueError(f"{name} must be a list of numbers, got {_shown(value)}")
             for i, x in enumerate(value):
                 if not _is_number(x):
-                    raise ValueError(f"{name}[{i}] must be a number, got {x!r}")
-        elif kind in (float, int) and isinstance(value, str) and not _is_number(value, kind):
-            raise ValueError(f"{name} must be {'a number' if kind is float else 'an integer'}, got {value!r}")
+                    raise ValueError(f"{name}[{i}] must be a number, got {_shown(x)}")
+        elif kind in (float, int):
+            if not _is_number(value, kind):
+                raise ValueError(f"{name} must be {_TAKES[kind]}, got {_shown(value)}")
+        elif kind in (bool, str) and not isinstance(value, kind):
+            raise ValueError(f"{name} must be {_TAKES[kind]}, got {_shown(value)}")
 
 
 def _finite(name: str, xs, n: int) -> None:

@@ -108,8 +108,9 @@ class TestRefusedSettings(unittest.TestCase):
             self.assertOneLineError(["--scenario-file", self._file(d, "method: hold\nbogus: 1\n")], "bogus")
 
     def test_a_value_of_the_wrong_shape_is_named(self):
-        """Where yaml_load_typed's own message would be the bare value ("3") or a character of it
-        ("could not convert string to float: 'a'"), the error names the field."""
+        """The error names the field with its block and index, where yaml_load_typed's own message
+        names only the last key, or nothing at all (the bare value "3", or one character of a word:
+        "could not convert string to float: 'a'")."""
         cases = {"vp_apf: 3\n": "vp_apf must be a mapping of its fields (such as zeta: 6.0), got 3",
                  "vp_apf:\n": "vp_apf must be a mapping of its fields",
                  "vp_apf_plus: [1, 2]\n": "vp_apf_plus must be a mapping of its fields",
@@ -118,16 +119,24 @@ class TestRefusedSettings(unittest.TestCase):
                  "seed: abc\n": "seed must be an integer, got 'abc'",
                  "goal_left: abc\n": "goal_left must be a list of numbers, got 'abc'",
                  "goal_left: 3\n": "goal_left must be a list of numbers, got 3",
-                 "q0_right:\n": "q0_right must be a list of numbers, got None",
+                 "q0_right:\n": "q0_right must be a list of numbers, got nothing",
                  "goal_right: [0.1, abc, 0.2]\n": "goal_right[1] must be a number, got 'abc'",
                  "goal_right: [0.1, [0.2], 0.3]\n": "goal_right[1] must be a number, got [0.2]",
-                 "goal_right: [0.1, true, 0.3]\n": "goal_right[1] must be a number, got True"}
+                 "goal_right: [0.1, true, 0.3]\n": "goal_right[1] must be a number, got true",
+                 "safety_distance: [0.4]\n": "safety_distance must be a number, got [0.4]",
+                 "vp_apf: {zeta: true}\n": "vp_apf.zeta must be a number, got true",
+                 "vp_apf: {zeta: }\n": "vp_apf.zeta must be a number, got nothing",
+                 "seed: 1.5\n": "seed must be an integer, got 1.5",
+                 "vp_apf_plus: {plan: 1}\n": "vp_apf_plus.plan must be true or false, got 1",
+                 "vp_apf_plus: {leader: [left]}\n": "vp_apf_plus.leader must be a string, got ['left']",
+                 "description: 3\n": "description must be a string, got 3"}
         with tempfile.TemporaryDirectory() as d:
             for text, needle in cases.items():
                 with self.subTest(text=text):
                     self.assertOneLineError(["--scenario-file", self._file(d, text)], f"s.yaml: {needle}")
-            # What yaml_load_typed takes stays taken: numbers written as strings.
-            rc, out, err = main("--scenario-file", self._file(d, 'vp_apf: {zeta: "6.0"}\nseed: "3"\nmethod: hold\n'),
+            # What yaml_load_typed takes stays taken: numbers written as strings, an integral float.
+            rc, out, err = main("--scenario-file", self._file(d, 'vp_apf: {zeta: "6.0"}\nseed: "3"\nmethod: hold\n'
+                                                                 "vp_apf_plus: {ik_iterations: 50.0}\n"),
                                 "--duration", "0.02")
             self.assertEqual(rc, 0, err)
 
