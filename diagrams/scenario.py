@@ -6,12 +6,14 @@ scenarios live in `models/scenarios/NAME.yaml`; `run_sim.py --scenario-file PATH
 
 
 import dataclasses
+import difflib
 import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+import yaml
+from pydrake.common.yaml import yaml_load_typed
 
 from systems.apf_params import DiffIkParams, TApfParams, VpApfParams, VpApfPlusParams
 
@@ -105,6 +107,17 @@ def _first_line(e: Exception) -> str:
     return text[0] if text else type(e).__name__
 
 
+def _yaml_error(e: Exception) -> str:
+    """PyYAML's error in one line: the problem and where (its first line alone is often only "while
+    parsing a flow sequence")."""
+    problem, mark = getattr(e, "problem", None), getattr(e, "problem_mark", None)
+    if not problem:
+        return _first_line(e)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    context = getattr(e, "context", None)
+    return f"{problem}{where}" + (f" ({context})" if context else "")
+
+
 def load_scenario(name=None, path=None) -> Scenario:
     """Load a built-in scenario by name, or a user's file by path; raises ScenarioError on bad input."""
     if path is None:
@@ -124,9 +137,13 @@ def load_scenario(name=None, path=None) -> Scenario:
         raise ScenarioError(f"scenario file {path.name} holds no settings (it is empty; the keys are those of "
                             "models/scenarios/paper.yaml)")
     try:
-        data = yaml_load(data=text)
-        if isinstance(data, dict):
-            _check_shapes(data, Scenario)
+        try:
+            data = yaml.safe_load(text)  # PyYAML, yaml_load_typed's own parser (it fails on a key that is not a string)
+        except yaml.YAMLError as e:
+            raise ValueError(_yaml_error(e)) from None
+        if not isinstance(data, dict):
+            raise ValueError(f"it holds {_shown(data)}, not keys with values (such as `method: vp_apf`)")
+        _check_shapes(data, Scenario)
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
         raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
@@ -166,12 +183,17 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
     """Refuse a value that yaml_load_typed would refuse, in one message form that names the field
     with its block and index (yaml_load_typed names only the last key, and for some values nothing:
     a block that is not a mapping gave the bare value, a word in a list of numbers one character of
-    it). Unknown keys are left to yaml_load_typed, whose message names them."""
+    it), and a key the schema does not have, with the block it is in and the nearest key."""
     types = typing.get_type_hints(schema)
     for key, value in data.items():
+        if not isinstance(key, str):
+            raise ValueError(f"{'in ' + prefix[:-1] + ', ' if prefix else ''}the key {_shown(key)} is not a name "
+                             f"(the keys are words such as {next(iter(types))})")
         kind, name = types.get(key), f"{prefix}{key}"
         if kind is None:
-            continue
+            near = difflib.get_close_matches(str(key), list(types), n=1)
+            raise ValueError(f"{prefix[:-1] + ' has no' if prefix else 'unknown'} key {key!r}"
+                             + (f" (did you mean {near[0]}?)" if near else ""))
         if dataclasses.is_dataclass(kind):
             if not isinstance(value, dict):
                 example = dataclasses.fields(kind)[0]

@@ -129,7 +129,12 @@ class TestRefusedSettings(unittest.TestCase):
                  "seed: 1.5\n": "seed must be an integer, got 1.5",
                  "vp_apf_plus: {plan: 1}\n": "vp_apf_plus.plan must be true or false, got 1",
                  "vp_apf_plus: {leader: [left]}\n": "vp_apf_plus.leader must be a string, got ['left']",
-                 "description: 3\n": "description must be a string, got 3"}
+                 "description: 3\n": "description must be a string, got 3",
+                 "vp_apf: {zetaa: 1.0}\n": "vp_apf has no key 'zetaa' (did you mean zeta?)",
+                 "goal_lft: [0.1, 0.2, 0.3]\n": "unknown key 'goal_lft' (did you mean goal_left?)",
+                 "1: 2\n": "the key 1 is not a name",
+                 "- method: hold\n": "it holds [{'method': 'hold'}], not keys with values",
+                 "goal_left: [1, 2\nmethod: hold\n": "expected ',' or ']', but got ':' at line 2, column 7"}
         with tempfile.TemporaryDirectory() as d:
             for text, needle in cases.items():
                 with self.subTest(text=text):

@@ -111,7 +111,7 @@ class TestCli(unittest.TestCase):
             "negative duration": (["--duration", "-1"], "duration"),
         }
         files = {
-            "unknown key": ("foo: 1\n", "unknown to the schema"),
+            "unknown key": ("foo: 1\n", "unknown key 'foo'"),
             "malformed yaml": ("goal_left: [1, 2\n", "bad scenario file"),
             "unreachable goal": ("goal_left: [3.0, 3.0, 3.0]\nmethod: hold\n", "out of reach"),
             "nan goal": ("goal_right: [.nan, 0.0, 0.0]\n", "not finite"),
