@@ -138,7 +138,7 @@ def load_scenario(name=None, path=None) -> Scenario:
                             "models/scenarios/paper.yaml)")
     try:
         try:
-            data = yaml.safe_load(text)  # PyYAML, yaml_load_typed's own parser (it fails on a key that is not a string)
+            data = yaml.safe_load(text)  # PyYAML, which Drake parses with; Drake's yaml_load fails on a non-string key
         except yaml.YAMLError as e:
             raise ValueError(_yaml_error(e)) from None
         if not isinstance(data, dict):
