@@ -118,6 +118,23 @@ def _yaml_error(e: Exception) -> str:
     return f"{problem}{where}" + (f" ({context})" if context else "")
 
 
+class _OnceLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping (YAML keeps the last one
+    silently: a block written twice would lose the first one's settings)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, str):
+                continue  # PyYAML's own check (an unhashable key) or ours (not a name) names it
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice",
+                                                        key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_scenario(name=None, path=None) -> Scenario:
     """Load a built-in scenario by name, or a user's file by path; raises ScenarioError on bad input."""
     if path is None:
@@ -138,7 +155,7 @@ def load_scenario(name=None, path=None) -> Scenario:
                             "models/scenarios/paper.yaml)")
     try:
         try:
-            data = yaml.safe_load(text)  # PyYAML, which Drake parses with; Drake's yaml_load fails on a non-string key
+            data = yaml.load(text, Loader=_OnceLoader)  # PyYAML, which Drake parses with; Drake's yaml_load fails on a non-string key
         except yaml.YAMLError as e:
             raise ValueError(_yaml_error(e)) from None
         if not isinstance(data, dict):

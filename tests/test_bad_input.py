@@ -133,6 +133,9 @@ class TestRefusedSettings(unittest.TestCase):
                  "vp_apf: {zetaa: 1.0}\n": "vp_apf has no key 'zetaa' (did you mean zeta?)",
                  "goal_lft: [0.1, 0.2, 0.3]\n": "unknown key 'goal_lft' (did you mean goal_left?)",
                  "1: 2\n": "the key 1 is not a name",
+                 "[1, 2]: 3\n": "found unhashable key at line 1, column 1",
+                 "vp_apf: {zeta: 1.0}\nmethod: hold\nvp_apf: {p0: 0.1}\n": "the key 'vp_apf' is given twice at line 3",
+                 "vp_apf:\n  zeta: 1.0\n  zeta: 2.0\n": "the key 'zeta' is given twice at line 3, column 3",
                  "- method: hold\n": "it holds [{'method': 'hold'}], not keys with values",
                  "goal_left: [1, 2\nmethod: hold\n": "expected ',' or ']', but got ':' at line 2, column 7"}
         with tempfile.TemporaryDirectory() as d:
