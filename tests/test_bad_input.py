@@ -330,6 +330,8 @@ class TestScenarioFilesProperty(unittest.TestCase):
             lines = err.strip().splitlines()
             self.assertEqual(len(lines), 1, err)
             self.assertTrue(lines[0].startswith("error: "), err)
+            for python in ("<class '", "np.float64(", "object has no attribute"):  # a message for people
+                self.assertNotIn(python, lines[0])
         else:
             self.assertIn("min distance", out)
 
