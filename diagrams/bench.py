@@ -393,6 +393,28 @@ def read_tasks_file(path, header: dict) -> dict:
     return done
 
 
+COMPLETE = {"complete": True}  # the tasks file's last line once its benchmark has finished
+
+
+def unfinished_tasks(path) -> int:
+    """How many finished tasks a tasks file holds if its benchmark did not finish (no `COMPLETE`
+    line at its end: interrupted, killed, or written before the line existed); 0 if it finished."""
+    with open(path) as f:
+        lines = [line for line in f.read().splitlines() if line.strip()]
+    try:
+        if json.loads(lines[-1]) == COMPLETE:
+            return 0
+    except (IndexError, json.JSONDecodeError):
+        pass
+    finished = 0
+    for line in lines[1:]:
+        try:
+            finished += bool(json.loads(line).get("records"))
+        except (json.JSONDecodeError, AttributeError):
+            pass  # a line cut short by a kill
+    return finished
+
+
 def _line(key, records) -> str:
     entry = {"records": records} if key[0] == 0 else {"combo": key[0], "records": records}
     return json.dumps(entry) + "\n"
@@ -472,6 +494,12 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
     done = {}
     if tasks_file is not None and resume and os.path.exists(tasks_file):
         done = read_tasks_file(tasks_file, header)
+    elif tasks_file is not None and os.path.exists(tasks_file):
+        left = unfinished_tasks(tasks_file)
+        if left:  # an interrupted benchmark's work is not overwritten by a fresh start
+            raise ResumeError(f"{tasks_file} holds {left} finished task{'s' if left > 1 else ''} of a benchmark that "
+                              "did not finish: "
+                              "--resume continues it (the same command), or remove the file to start over")
     keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in FAMILIES for i in range(n)]
     kept = dict(done)  # the file keeps every task it had, also those beyond this n
     done = {k: done[k] for k in keys if k in done}
@@ -496,6 +524,8 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
                         sink.write(_line(key, records))
                         sink.flush()
                     shown.update(1)
+            if sink is not None:
+                sink.write(json.dumps(COMPLETE) + "\n")
         finally:
             if sink is not None:
                 sink.close()

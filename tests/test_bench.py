@@ -251,6 +251,25 @@ class TestBenchLosesNothing(unittest.TestCase):
                     self.assertIn(f"resumed: {done} tasks", r.stdout)
                     self.assertEqual(strip(json.loads(path.read_text())), expected)
 
+    def test_a_fresh_start_does_not_overwrite_an_interrupted_benchmark(self):
+        """Without --resume, a tasks file whose benchmark finished (its last line `COMPLETE`) is
+        started over; one that did not finish is refused, left as it was, and --resume continues it."""
+        with tempfile.TemporaryDirectory() as d:
+            tasks = Path(d) / "b.tasks.jsonl"
+            args = dict(n=1, seed=5, workers=1, methods=["quintic"], duration=0.2, progress=False, tasks_file=str(tasks))
+            first = bench.run_bench(**args)
+            self.assertEqual(json.loads(tasks.read_text().splitlines()[-1]), bench.COMPLETE)
+            self.assertEqual(strip(bench.run_bench(**args)), strip(first))  # a finished one: started over
+            interrupted = "\n".join(tasks.read_text().splitlines()[:2]) + "\n"  # the header and one task
+            tasks.write_text(interrupted)
+            with self.assertRaisesRegex(bench.ResumeError, "holds 1 finished task of a benchmark that did not finish"):
+                bench.run_bench(**args)
+            self.assertEqual(tasks.read_text(), interrupted)  # nothing already written is lost
+            resumed = bench.run_bench(**args, resume=True)
+            self.assertEqual(resumed["resumed_tasks"], 1)
+            self.assertEqual(strip(resumed), strip(first))
+            self.assertEqual(json.loads(tasks.read_text().splitlines()[-1]), bench.COMPLETE)
+
     def test_resume_refuses_another_benchmark(self):
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "b.json"
