@@ -179,7 +179,7 @@ def _writable(path: Path | None, option: str, folder: bool = False) -> None:
     if path is None:
         return
     if str(path) == "-":  # not stdout: it would be a file named "-" in the current folder
-        raise ScenarioError(f"{option} '-': give a path (to print a run's metrics, use --format json)")
+        raise ScenarioError(f"{option} '-': give a path (only `run --format json` prints to stdout)")
     target = path if folder else path.parent
     if not folder and path.is_dir():
         raise ScenarioError(f"{option} {str(path)!r} is a folder, not a file")

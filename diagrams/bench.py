@@ -498,8 +498,7 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
         left = unfinished_tasks(tasks_file)
         if left:  # an interrupted benchmark's work is not overwritten by a fresh start
             raise ResumeError(f"{tasks_file} holds {left} finished task{'s' if left > 1 else ''} of a benchmark that "
-                              "did not finish: "
-                              "--resume continues it (the same command), or remove the file to start over")
+                              "did not finish: the same command with --resume continues it; remove the file to start over")
     keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in FAMILIES for i in range(n)]
     kept = dict(done)  # the file keeps every task it had, also those beyond this n
     done = {k: done[k] for k in keys if k in done}
