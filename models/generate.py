@@ -155,12 +155,32 @@ def write_package(out_dir: Path, spec: DualArmSpec | None = None, package: str =
     return out_dir
 
 
+PACKAGE_NAME_PATTERN = r"[a-z][a-z0-9_]*"  # a ROS package name: it is the host of package://NAME/... URLs
+
+
 def main(argv=None) -> int:
+    import re
+    import sys
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=PACKAGE_DIR)
     parser.add_argument("--package", default=PACKAGE_NAME, help="package name (another for another robot)")
     args = parser.parse_args(argv)
-    print(f"wrote {write_package(args.out, package=args.package)}")
+    if not re.fullmatch(PACKAGE_NAME_PATTERN, args.package):
+        print(f"error: --package {args.package!r}: a package name is lowercase letters, digits and underscores, "
+              "starting with a letter", file=sys.stderr)
+        return 2
+    for above in (args.out, *args.out.parents):
+        if above.exists():
+            if not above.is_dir():
+                print(f"error: --out {str(args.out)!r}: {str(above)!r} is a file, not a folder", file=sys.stderr)
+                return 2
+            break
+    try:
+        print(f"wrote {write_package(args.out, package=args.package)}")
+    except OSError as e:
+        print(f"error: --out {str(args.out)!r}: {e.strerror}" + (f" ({e.filename})" if e.filename else ""),
+              file=sys.stderr)
+        return 2
     return 0
 
 

@@ -1,6 +1,7 @@
 """The generated robot description: no drift, loadable through PackageMap, Table 3 mass properties."""
 
 import unittest
+from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.parsing import PackageMap, Parser
@@ -45,6 +46,31 @@ class TestModel(unittest.TestCase):
         text = arm_urdf(paper_arm(capsule_radius=0.07))
         self.assertEqual(text.count("<collision"), 4)  # links 1, 3, 5 and the tool link 6
         self.assertEqual(text.count('capsule radius="0.07"'), 8)  # visual + collision
+
+    def test_the_generator_refuses_bad_input_in_one_line(self):
+        import contextlib
+        import io
+        import tempfile
+        from models.generate import main
+        with tempfile.TemporaryDirectory() as d:
+            blocker = Path(d) / "a_file"
+            blocker.write_text("keep me")
+            for args, needle in ((["--out", str(blocker)], "is a file, not a folder"),
+                                 (["--out", str(blocker / "sub")], f"{str(blocker)!r} is a file, not a folder"),
+                                 (["--out", d, "--package", "my arm/x"], "a package name is lowercase letters"),
+                                 (["--out", d, "--package", ""], "a package name is lowercase letters")):
+                with self.subTest(args=args):
+                    err = io.StringIO()
+                    with contextlib.redirect_stderr(err):
+                        rc = main(args)
+                    self.assertEqual(rc, 2)
+                    self.assertEqual(len(err.getvalue().strip().splitlines()), 1, err.getvalue())
+                    self.assertIn(needle, err.getvalue())
+            self.assertEqual(blocker.read_text(), "keep me")
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                self.assertEqual(main(["--out", str(Path(d) / "robot"), "--package", "my_arm2"]), 0)
+            self.assertIn("package://my_arm2/", (Path(d) / "robot" / "dual_arm.dmd.yaml").read_text())
 
     def test_a_wrong_table_is_detected(self):
         spec = default_dual_arm()
