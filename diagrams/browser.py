@@ -64,7 +64,8 @@ def inspect_replay(html: Path, screenshot: Path | None = None, at: float | None 
         duration = driver.execute_script("return viewer.animator.duration")
         if screenshot is not None:
             Path(screenshot).parent.mkdir(parents=True, exist_ok=True)
-            driver.save_screenshot(str(screenshot))
+            if not driver.save_screenshot(str(screenshot)):  # Selenium returns False on an OSError
+                raise OSError(f"cannot write the screenshot {str(screenshot)!r}")
         errors = [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
     finally:
         driver.quit()
@@ -77,14 +78,27 @@ def main(argv=None) -> int:
     p.add_argument("screenshot", type=Path)
     p.add_argument("--at", type=float, help="pause the animation at this time (s)")
     args = p.parse_args(argv)
+    if not args.html.is_file():
+        print(f"error: no replay {str(args.html)!r}", file=sys.stderr)
+        return 2
+    if "meshcat" not in args.html.read_text(errors="replace")[:100_000].lower():
+        print(f"error: {str(args.html)!r} is not a Meshcat replay (run_sim.py --record writes one)", file=sys.stderr)
+        return 2
+    if args.at is not None and not args.at >= 0.0:
+        print(f"error: --at must be a time >= 0 s, got {args.at}", file=sys.stderr)
+        return 2
+    if args.screenshot.is_dir() or any(p.exists() and not p.is_dir() for p in args.screenshot.parents):
+        print(f"error: screenshot {str(args.screenshot)!r} is a folder or under a file", file=sys.stderr)
+        return 2
     reason = unavailable()
     if reason:
         print(f"error: {reason}", file=sys.stderr)
         return 2
-    if not args.html.is_file():
-        print(f"error: no replay {str(args.html)!r}", file=sys.stderr)
-        return 2
-    r = inspect_replay(args.html, args.screenshot, args.at)
+    try:
+        r = inspect_replay(args.html, args.screenshot, args.at)
+    except Exception as e:  # the page never animated, Chromium failed, the PNG could not be written
+        print(f"error: {str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__}", file=sys.stderr)
+        return 1
     print(f"{args.screenshot}: {len(r['tracks'])} tracks, {r['duration']} s, {len(r['errors'])} JavaScript errors")
     return 0 if not r["errors"] else 1
 

@@ -10,12 +10,13 @@ goals, e.g. for `paper` whether any goal configuration keeps the arms d = 0.4 m 
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 
-from diagrams.scenario import Scenario, load_scenario
+from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from diagrams.station import make_plant
 
 
@@ -77,8 +78,16 @@ def main(argv=None) -> int:
     p.add_argument("--restarts", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
-    sc = load_scenario(args.scenario)
-    f = GoalFeasibility(sc)
+    if args.restarts < 1 or args.seed < 0:
+        print(f"error: --restarts must be at least 1 and --seed non-negative, got {args.restarts} and {args.seed}",
+              file=sys.stderr)
+        return 2
+    try:
+        sc = load_scenario(args.scenario)
+        f = GoalFeasibility(sc)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     bound, d, q = f.best_clearance([sc.goal_left, sc.goal_right], np.random.default_rng(args.seed), args.restarts)
     if bound is None:
         print(f"{args.scenario}: no configuration reaches both goals")

@@ -117,6 +117,43 @@ class TestReplayInChromium(unittest.TestCase):
         self.assertGreater(int(orange.sum()), 1000, "no right-arm colour in the screenshot")
 
 
+class TestToolsRefuseBadInput(unittest.TestCase):
+    """`python -m diagrams.browser` and `python -m diagrams.feasibility`: a one-line error with exit 2,
+    before any browser or solver starts."""
+
+    def _one_line(self, main, args, needle):
+        import contextlib
+        import io
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(args)
+        self.assertEqual(rc, 2, err.getvalue())
+        self.assertEqual(len(err.getvalue().strip().splitlines()), 1, err.getvalue())
+        self.assertIn(needle, err.getvalue())
+
+    def test_browser(self):
+        import tempfile
+        from diagrams.browser import main
+        with tempfile.TemporaryDirectory() as d:
+            page, other = Path(d) / "r.html", Path(d) / "notes.txt"
+            page.write_text("<html><script>/* meshcat */</script></html>")
+            other.write_text("not a replay")
+            png = str(Path(d) / "s.png")
+            for args, needle in (([str(Path(d) / "none.html"), png], "no replay"),
+                                 ([str(other), png], "is not a Meshcat replay"),
+                                 ([str(page), png, "--at", "-1"], "--at must be a time >= 0 s"),
+                                 ([str(page), png, "--at", "nan"], "--at must be a time >= 0 s"),
+                                 ([str(page), str(other / "s.png")], "is a folder or under a file"),
+                                 ([str(page), d], "is a folder or under a file")):
+                with self.subTest(args=args[1:]):
+                    self._one_line(main, args, needle)
+
+    def test_feasibility(self):
+        from diagrams.feasibility import main
+        self._one_line(main, ["nope"], "unknown scenario 'nope'")
+        self._one_line(main, ["paper", "--restarts", "0"], "--restarts must be at least 1")
+
+
 class TestBrowserSkipReason(unittest.TestCase):
     def test_reason_names_what_is_missing(self):
         from unittest import mock
