@@ -231,8 +231,8 @@ def run_task(job) -> list[dict]:
     global _SAMPLER
     import logging
     from diagrams.simulation import build_simulation
-    # The collision checker's INFO line per run, and the QP peer's per-update "QP failed" warning (a
-    # line of several hundred characters each; the table counts them: QP fails).
+    # A worker prints no Drake warning: the table counts what they report (errors, QP fails), and
+    # bench's output is the table (the "QP failed" warning is filtered in every process, diffik_qp.py).
     logging.getLogger("drake").setLevel(logging.ERROR)
     seed, family, index, methods, duration, settings = job
     base = apply_settings(Scenario(duration=duration), settings)

@@ -124,14 +124,13 @@ class _OnceLoader(yaml.SafeLoader):
 
     def construct_mapping(self, node, deep=False):
         seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if not isinstance(key, str):
-                continue  # PyYAML's own check (an unhashable key) or ours (not a name) names it
-            if key in seen:
-                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice",
+        for key_node, _ in node.value:  # the mapping's own keys: a merge (<<: *anchor) may be overridden
+            if not (isinstance(key_node, yaml.ScalarNode) and key_node.tag == "tag:yaml.org,2002:str"):
+                continue  # a merge key, or a key that is not a name (ours names it, or PyYAML's)
+            if key_node.value in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"the key {key_node.value!r} is given twice",
                                                         key_node.start_mark)
-            seen.add(key)
+            seen.add(key_node.value)
         return super().construct_mapping(node, deep=deep)
 
 
@@ -203,6 +202,8 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
     it), and a key the schema does not have, with the block it is in and the nearest key."""
     types = typing.get_type_hints(schema)
     for key, value in data.items():
+        if not prefix and isinstance(key, str) and key.startswith("_"):
+            continue  # yaml_load_typed drops root keys that begin with "_" (anchors, templates)
         if not isinstance(key, str):
             raise ValueError(f"{'in ' + prefix[:-1] + ', ' if prefix else ''}the key {_shown(key)} is not a name "
                              f"(the keys are words such as {next(iter(types))})")

@@ -147,6 +147,11 @@ class TestRefusedSettings(unittest.TestCase):
                                                                  "vp_apf_plus: {ik_iterations: 50.0}\n"),
                                 "--duration", "0.02")
             self.assertEqual(rc, 0, err)
+            # Drake's YAML templates: a root key that begins with "_", an anchor merged and overridden.
+            rc, out, err = main("--scenario-file", self._file(d, "_base: &base {zeta: 7.0, p1: 0.12}\n"
+                                                                 "vp_apf: {<<: *base, zeta: 8.0}\nmethod: hold\n"),
+                                "--duration", "0.02", "--format", "json")
+            self.assertEqual(rc, 0, err)
 
     def test_an_infinite_gain_is_refused_before_the_run(self):
         """An infinite gain made the first command NaN (exit 1, "NaN in the actuation input port"); it is
