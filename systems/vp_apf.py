@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from systems import kernels
+from systems import kernels, kernels_random
 from systems.apf_common import ApfLawBase
 from systems.apf_params import VpApfParams
 
@@ -49,16 +49,13 @@ class VpApfController(ApfLawBase):
         self._set_law(kernels.VP_APF, [params.zeta, params.p0, params.eta, params.n, params.p1, params.goal_factor_cap,
                                        params.damping, params.clearance_floor, params.pair_band, self._d, self._tol,
                                        params.stall_speed, params.disturbance_speed])
-        self._first_three = [a.v_indices[:3] for a in self._arms]
+        self._first_three = np.array([a.v_indices[:3] for a in self._arms], dtype=np.int64)  # (2, 3)
 
     def _disturbance(self, context, stalled: int) -> np.ndarray:
         """Algorithm 1, step 6: escape a local minimum with a random joint speed of size
         `disturbance_speed` on joints 1–3 of each stalled arm k (bit k of `stalled`), drawn from
-        (seed, step, arm) so that a run is reproducible."""
-        u = np.zeros(self._nv)
+        (seed, step, arm) so that a run is reproducible: `np.random.default_rng((seed, step,
+        arm)).normal(size=3)`, drawn compiled (`kernels_random`)."""
         step = int(round(context.get_time() / self._dt))
-        for k in range(2):
-            if stalled >> k & 1:
-                w = np.random.default_rng((self._seed, step, k)).normal(size=3)
-                u[self._first_three[k]] = self._P.disturbance_speed * w / np.linalg.norm(w)
-        return u
+        return kernels_random.disturbance(self._seed, step, stalled, self._first_three, self._nv,
+                                          self._P.disturbance_speed)
