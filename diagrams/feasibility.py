@@ -1,7 +1,7 @@
 """Can both goals be held at once, and how far apart? Drake's InverseKinematics with a minimum-distance
 constraint over both arms (only left-vs-right pairs, by the station's collision filters).
 
-    python -m diagrams.feasibility [SCENARIO] [--restarts N]
+    python -m diagrams.feasibility [SCENARIO] [--scenario-file PATH] [--restarts N] [--seed N]
 
 prints the largest clearance found over all joint configurations that put both end-effectors on their
 goals, e.g. for `paper` whether any goal configuration keeps the arms d = 0.4 m apart.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -75,6 +76,7 @@ class GoalFeasibility:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("scenario", nargs="?", default="paper")
+    p.add_argument("--scenario-file", type=Path, help="a scenario YAML file of your own instead (as run_sim.py's)")
     p.add_argument("--restarts", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
@@ -83,16 +85,17 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     try:
-        sc = load_scenario(args.scenario)
+        sc = load_scenario(path=args.scenario_file) if args.scenario_file else load_scenario(args.scenario)
         f = GoalFeasibility(sc)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    name = str(args.scenario_file) if args.scenario_file else args.scenario
     bound, d, q = f.best_clearance([sc.goal_left, sc.goal_right], np.random.default_rng(args.seed), args.restarts)
     if bound is None:
-        print(f"{args.scenario}: no configuration reaches both goals")
+        print(f"{name}: no configuration reaches both goals")
         return 1
-    print(f"{args.scenario}: both goals held with the arms {d:.3f} m apart at best "
+    print(f"{name}: both goals held with the arms {d:.3f} m apart at best "
           f"(largest bound met: {bound} m; safety distance {sc.safety_distance} m; "
           f"{'feasible' if d >= sc.safety_distance else 'infeasible'} at the safety distance)")
     return 0

@@ -152,6 +152,24 @@ class TestToolsRefuseBadInput(unittest.TestCase):
         from diagrams.feasibility import main
         self._one_line(main, ["nope"], "unknown scenario 'nope'")
         self._one_line(main, ["paper", "--restarts", "0"], "--restarts must be at least 1")
+        self._one_line(main, ["--scenario-file", "/nonexistent/mine.yaml"], "does not exist")
+
+    def test_feasibility_of_a_scenario_file(self):
+        # A file of one's own, as run_sim.py's --scenario-file: its goals are the ones checked.
+        import contextlib
+        import io
+        import tempfile
+        from diagrams.feasibility import main
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "mine.yaml"
+            path.write_text("goal_left: [0.75, 0.04, -0.2]\ngoal_right: [0.35, -0.04, -0.2]\nsafety_distance: 0.2\n")
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                rc = main(["--scenario-file", str(path), "--restarts", "2"])
+        self.assertEqual(rc, 0, out.getvalue())
+        self.assertIn("mine.yaml: both goals held", out.getvalue())
+        self.assertIn("feasible at the safety distance", out.getvalue())
+        self.assertNotIn("infeasible", out.getvalue())
 
 
 class TestBrowserSkipReason(unittest.TestCase):
