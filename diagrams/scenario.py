@@ -56,6 +56,7 @@ class Scenario:
     Args:
         description: free text.
         robot: Drake model directives (or URDF/SDFormat) of both arms; `package://vp_apf_dual_arm/...` is ours.
+            A relative path in a scenario file is relative to that file's folder.
         left_model, right_model: model-instance names of the two arms in `robot`.
         ee_frame: name of the end-effector frame in each arm ("body7" of Algorithm 1).
         q0_left, q0_right: initial joint angles [rad].
@@ -163,6 +164,8 @@ def load_scenario(name=None, path=None) -> Scenario:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
         raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
+    if "://" not in scenario.robot and not Path(scenario.robot).expanduser().is_absolute():
+        scenario.robot = str(path.parent.absolute() / scenario.robot)  # a file's paths are relative to the file
     validate(scenario)
     return scenario
 

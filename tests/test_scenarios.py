@@ -128,3 +128,32 @@ class TestStartInsideTheSafetyDistance(unittest.TestCase):
         m = build_simulation(sc).run()
         self.assertLess(m["min_distance_m"], start - 1e-3)
         self.assertTrue(m["safety_violated"])
+
+
+class TestScenarioFilePaths(unittest.TestCase):
+    def test_a_relative_robot_path_is_relative_to_the_scenario_file(self):
+        # A robot package beside the experiments, run from another folder: the file's own folder is
+        # what the path is relative to, not the current one. URLs and absolute paths are kept.
+        import os
+        import tempfile
+        from pathlib import Path
+
+        from diagrams.station import make_plant
+        from models.generate import write_package
+        with tempfile.TemporaryDirectory() as d:
+            write_package(Path(d) / "robot", package="my_arms")
+            (Path(d) / "experiments").mkdir()
+            path = Path(d) / "experiments" / "mine.yaml"
+            path.write_text("robot: ../robot/dual_arm.dmd.yaml\n")
+            cwd = os.getcwd()
+            try:
+                os.chdir(tempfile.gettempdir())
+                sc = load_scenario(path=path)
+                _, _, _, arms = make_plant(sc)
+            finally:
+                os.chdir(cwd)
+            self.assertEqual(Path(sc.robot).resolve(), (Path(d) / "robot" / "dual_arm.dmd.yaml").resolve())
+            self.assertEqual(len(arms), 2)
+            for robot in ("package://vp_apf_dual_arm/dual_arm.dmd.yaml", str(Path(d) / "robot" / "dual_arm.dmd.yaml")):
+                path.write_text(f"robot: {robot}\n")
+                self.assertEqual(load_scenario(path=path).robot, robot)
