@@ -164,7 +164,7 @@ def load_scenario(name=None, path=None) -> Scenario:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
         raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
-    if "://" not in scenario.robot and not Path(scenario.robot).expanduser().is_absolute():
+    if scenario.robot.strip() and "://" not in scenario.robot and not Path(scenario.robot).expanduser().is_absolute():
         scenario.robot = str(path.parent.absolute() / scenario.robot)  # a file's paths are relative to the file
     validate(scenario)
     return scenario
@@ -257,6 +257,8 @@ def validate(s: Scenario) -> None:
     for name in ("duration", "control_period", "time_step", "goal_tolerance", "quintic_move_time"):
         _positive(name, getattr(s, name))
     _positive("safety_distance", s.safety_distance, allow_zero=True)
+    if not s.robot.strip():
+        raise ScenarioError("robot is empty: give the model file of both arms (a path or a package:// URL)")
     if s.left_model == s.right_model:
         raise ScenarioError(f"left_model and right_model are both {s.left_model!r}: the two arms are two model "
                             "instances of the robot")

@@ -192,6 +192,10 @@ class TestRefusedSettings(unittest.TestCase):
                                     "q0_right [0.0, 0.0, 3.5, 0.0, 0.0, 0.0] is outside the joint limits: joint 3 at "
                                     "3.5 rad, limits [")
 
+    def test_an_empty_robot_is_refused(self):
+        with tempfile.TemporaryDirectory() as d:
+            self.assertOneLineError(["--scenario-file", self._file(d, 'robot: " "\n')], "robot is empty")
+
     def test_one_model_for_both_arms_is_refused(self):
         from diagrams.scenario import ScenarioError, validate
         with self.assertRaisesRegex(ScenarioError, "left_model and right_model are both 'right'"):
