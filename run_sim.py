@@ -117,7 +117,7 @@ def _fail(message: str) -> int:
 
 
 def _scenario(args):
-    sc = load_scenario(path=args.scenario_file) if args.scenario_file else load_scenario(args.scenario)
+    sc = load_scenario(args.scenario, path=args.scenario_file)  # the file, where one is given
     if getattr(args, "method", None) is not None:  # `compare` has none
         sc.method = args.method
     if args.duration is not None:

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     try:
-        sc = load_scenario(path=args.scenario_file) if args.scenario_file else load_scenario(args.scenario)
+        sc = load_scenario(args.scenario, path=args.scenario_file)  # the file, where one is given
         f = GoalFeasibility(sc)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
