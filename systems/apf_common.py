@@ -16,8 +16,8 @@ closed loop (cold caches after the plant's step) each costs a few microseconds o
 
 Per update, Python reads the estimated state and the law's inputs (the goals; vp_apf_plus's plan)
 and makes one compiled call with them, the law's discrete state (written in place) and its
-constant tables (packed once: `kernels.pack_law_tables`); only where Algorithm 1 finds an arm
-stalled does it draw the disturbance and call again. The geometry (end-effector positions and Jacobians,
+constant tables (packed once: `kernels.layout.pack_law_tables`); Algorithm 1's disturbance is
+drawn inside that call. The geometry (end-effector positions and Jacobians,
 every left-right pair within d + p1 with its witnesses and normal) comes from one of two backends:
   compiled     each arm's serial chain and capsules, read from the MultibodyPlant and SceneGraph once
                (`systems.serial_chain`, checked against both when the law is built) and evaluated in
@@ -27,8 +27,8 @@ every left-right pair within d + p1 with its witnesses and normal) comes from on
                Drake's own when the law is built).
 `backend: auto` (the default) takes the compiled one where the robot allows it; `backend` says which
 ran. Either way the run's reported distances are SceneGraph's (the station's clearance monitor).
-Subclasses give the law (`_set_law`: its compiled entries, `kernels.LawKernels`, and parameters),
-its inputs (`_inputs`) and Algorithm 1's random speeds (`_disturbance`).
+Subclasses give the law (`_set_law`: its compiled entries, `kernels.layout.LawKernels`, and its
+parameter record) and its inputs (`_inputs`).
 
 The update's own wall time (from reading the ports to the command, µs) is the telemetry's last
 column, `update_time_us`: the run's per-step cost lives in the Context like everything else the law
@@ -48,37 +48,16 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Demultiplexer
 
-from systems import kernels
+from systems.kernels import layout
+from systems.kernels.layout import (MODE_DISTURBED, MODE_FREE, MODE_REACHED, MODE_REPULSING,  # noqa: F401
+                                    TELEMETRY, LawKernels, pack_law_tables)
 from systems.serial_chain import NotRepresentable, check_against_scene_graph, read_serial_chains
 
-# Telemetry layout (one row of the logged `telemetry` port; update_time_us: see module docstring).
-TELEMETRY = (["distance", "clearance"]
-             + [f"p_{s}_m_{c}" for s in ("left", "right") for c in "xyz"]
-             + [f"v_att_{s}_{c}" for s in ("left", "right") for c in "xyz"]
-             + [f"v_rep_{s}_{c}" for s in ("left", "right") for c in "xyz"]
-             + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs",
-                "distance_fallback", "update_time_us"])
-assert len(TELEMETRY) == kernels.TELEMETRY_SIZE and TELEMETRY.index("distance_fallback") == kernels.TEL_FALLBACK
-assert TELEMETRY.index("update_time_us") == kernels.TEL_UPDATE_TIME
-MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = (kernels.MODE_FREE, kernels.MODE_REPULSING,
-                                                           kernels.MODE_DISTURBED, kernels.MODE_REACHED)
+# The telemetry's columns and the modes: the layout the kernels write (`kernels.layout`).
 MODE_COLUMNS = (TELEMETRY.index("mode_left"), TELEMETRY.index("mode_right"))
 GOAL_ERROR_COLUMNS = (TELEMETRY.index("goal_error_left"), TELEMETRY.index("goal_error_right"))
-assert MODE_COLUMNS[0] == kernels.TEL_MODE and GOAL_ERROR_COLUMNS[0] == kernels.TEL_GOAL_ERROR
 _KV = JacobianWrtVariable.kV
 BACKENDS = ("auto", "compiled", "scene_graph")
-
-
-def damped_pinv_apply(J: np.ndarray, v: np.ndarray, damping: float) -> np.ndarray:
-    """J⁺ v with the damped least-squares inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (numpy; the tests'
-    reference for the compiled `kernels.damped_pinv`). J may be (3, n) with v (3,), or a stack
-    (M, 3, n) with v (M, 3)."""
-    if J.ndim == 2:
-        return damped_pinv_apply(J[None], v[None], damping)[0]
-    Jt = J.transpose(0, 2, 1)
-    A = J @ Jt
-    A += (damping * damping) * np.eye(J.shape[1])
-    return (Jt @ np.linalg.solve(A, v[:, :, None]))[:, :, 0]
 
 
 def _cross_matrix(r):
@@ -133,8 +112,6 @@ class ApfLawBase(LeafSystem):
             self._arm_of_v[a.v_indices] = k
             self._v_limit[a.v_indices] = a.v_limit
             self._q_lower[a.q_indices], self._q_upper[a.q_indices] = a.q_lower, a.q_upper
-        self._limits = kernels.pack_limits(self._arm_of_v, self._v_limit, self._q_lower, self._q_upper, self._dt,
-                                           self._nq)
         self._body_to_arm = {b: k for k, a in enumerate(self._arms) for b in a.body_indices}
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -157,9 +134,9 @@ class ApfLawBase(LeafSystem):
         self._parts = {name: slice(int(end) - size, int(end))  # each output's part of the state
                        for (name, size), end in zip(self.output_sizes.items(), ends)}
         self._memory = self._parts.get("plan_status", slice(0, 0))
-        # The telemetry's two columns written here, not by the kernels (`kernels.state_parts`).
-        self._update_time = self._parts["telemetry"].start + kernels.TEL_UPDATE_TIME
-        self._fallback = self._parts["telemetry"].start + kernels.TEL_FALLBACK
+        # The telemetry's two columns written here, not by the kernels (`layout.state_parts`).
+        self._update_time = self._parts["telemetry"].start + layout.TEL_UPDATE_TIME
+        self._fallback = self._parts["telemetry"].start + layout.TEL_FALLBACK
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv), np.zeros(len(TELEMETRY)), memory]
         self._state_index = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
@@ -233,12 +210,16 @@ class ApfLawBase(LeafSystem):
             self._fallback_chains = None
 
     # -- the update -------------------------------------------------------------------------------
-    def _set_law(self, law: kernels.LawKernels, params: np.ndarray, on_ee=None) -> None:
-        """The subclass's law (its three compiled entries, `kernels.LawKernels`) and parameters,
-        packed with the rest of what the update reads into the law's constant tables, once."""
-        self._kernels, self._params = law, np.asarray(params, dtype=float)
-        chain = self._chain_arrays if self._chains is not None else None
-        self._tables = kernels.pack_law_tables(chain, self._mask, self._params, self._limits, self._bound, on_ee)
+    def _set_law(self, law: LawKernels, params: tuple, *, on_ee=None, seed: int = 0) -> None:
+        """The subclass's law (its compiled entries, `layout.LawKernels`) and parameters (its
+        `layout` record), packed with the rest of what the update reads into the law's constant
+        tables, once; `seed` and each arm's joints 1–3 for Algorithm 1's draw."""
+        self._kernels = law
+        first_three = np.array([a.v_indices[:3] for a in self._arms], dtype=np.int64)
+        self._tables = pack_law_tables(
+            chain=self._chain_arrays if self._chains is not None else None, mask=self._mask, prm=params,
+            arm_of_v=self._arm_of_v, v_limit=self._v_limit, q_lower=self._q_lower, q_upper=self._q_upper,
+            dt=self._dt, max_distance=self._bound, on_ee=on_ee, seed=seed, first_three=first_three)
 
     def _goals_now(self, context) -> np.ndarray:
         return self._goals if self._goal_port is None else self._goal_port.Eval(context).reshape(2, 3)
@@ -253,21 +234,13 @@ class ApfLawBase(LeafSystem):
         inputs = self._inputs(context)
         x = discrete_state.get_mutable_value(self._state_index)
         floats, ints = self._tables
+        step = round(context.get_time() / self._dt)  # the control step (Algorithm 1's draw)
         if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
-            stalled = self._kernels.update(state, *inputs, x, floats, ints)
-            if stalled:  # Algorithm 1: asked again, with the disturbance
-                self._kernels.update_disturbed(state, *inputs, x, floats, ints, self._disturbance(context, stalled))
+            self._kernels.update(state, *inputs, x, floats, ints, step)
         else:
             geometry = self._geometry(context, state[:self._nq], x)
-            stalled = self._kernels.step(state, *inputs, *geometry, x, floats, ints, None)
-            if stalled:
-                self._kernels.step(state, *inputs, *geometry, x, floats, ints, self._disturbance(context, stalled))
+            self._kernels.step(state, *inputs, *geometry, x, floats, ints, step)
         x[self._update_time] = (time.perf_counter() - t0) * 1e6
-
-    def _disturbance(self, context, stalled: int) -> np.ndarray:
-        """Algorithm 1's joint speeds u for the stalled arms (bit k: arm k); a law without Algorithm 1
-        never reports a stalled arm."""
-        raise NotImplementedError
 
     def _geometry(self, context, q, x):
         """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring), on the

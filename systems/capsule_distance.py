@@ -1,7 +1,7 @@
 """Shortest distance between two segments and between two capsules (Section 3.1), for any array shape.
 
 The paper models each link as "a line segment with radius" (Figure 2). The arithmetic is written once,
-in compiled code: `systems.kernels.segment_closest` (Eq 3–8 and the paper's three cases: the common
+in compiled code: `systems.kernels.segment.segment_closest` (Eq 3–8 and the paper's three cases: the common
 perpendicular's feet when they fall inside both segments, otherwise each end point against the other
 segment). This module applies it over broadcast arrays, for tests, plots and tools; the laws call
 the kernel directly.
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from systems.kernels import segment_closest
+from systems.kernels.segment import segment_closest
 
 _EPS = 1e-12
 

@@ -8,7 +8,8 @@ import numpy as np
 from pydrake.geometry import Capsule, Role
 from pydrake.systems.framework import LeafSystem
 
-from systems.kernels import segment_closest
+from systems.kernels.chain import capsule_ends
+from systems.kernels.segment import segment_closest
 
 
 def candidate_pairs(inspector, arm_geometry=None) -> list[tuple]:
@@ -95,11 +96,9 @@ class ArmClearanceMonitor(LeafSystem):
                 raise RuntimeError(f"SceneGraph's signed distance failed at t = {context.get_time():.4f} s "
                                    f"(pairs {names}), and only capsules have an exact fallback: "
                                    f"{str(error).strip().splitlines()[-1].strip()}") from None
-            ends = []
-            for g, (_, h) in ((a, ca), (b, cb)):
-                X = query.GetPoseInWorld(g)
-                z = X.rotation().matrix()[:, 2]
-                ends += [X.translation() - h * z, X.translation() + h * z]
-            axis_distance = segment_closest(*ends)[0]
+            ends = np.zeros((2, 2, 3))
+            for e, (g, (_, h)) in enumerate(((a, ca), (b, cb))):
+                capsule_ends(query.GetPoseInWorld(g).GetAsMatrix4(), h, ends[e])
+            axis_distance = segment_closest(ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1])[0]
             best = min(best, axis_distance - ca[0] - cb[0])
         return best if math.isfinite(best) else self._max_distance

@@ -8,12 +8,14 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.kernels.command import integrate_within_limits
+
 
 class DiffIkIntegrator(LeafSystem):
     """Inputs: `commanded_velocity` (nv, from DifferentialInverseKinematicsSystem). Output:
     `desired_state` ([q; v], a state read). In each periodic discrete update the commanded velocity
     is evaluated (this is where the QP is solved: once per period, never per integrator stage) and
-    q_des ← clip(q_des + v Δt, limits).
+    q_des ← clip(q_des + v Δt, limits), the laws' own integration (`kernels.command`).
 
     Drake's system outputs zero velocity when its QP fails; such steps are counted in a second
     discrete state, read with `qp_failure_steps(context)` (an exactly zero command from a successful
@@ -23,7 +25,7 @@ class DiffIkIntegrator(LeafSystem):
 
     def __init__(self, q0, q_lower, q_upper, control_period: float):
         super().__init__()
-        self._q_lower, self._q_upper = np.asarray(q_lower), np.asarray(q_upper)
+        self._q_lower, self._q_upper = np.asarray(q_lower, dtype=float), np.asarray(q_upper, dtype=float)
         self._dt = float(control_period)
         n = len(q0)
         self._nq = n
@@ -45,8 +47,5 @@ class DiffIkIntegrator(LeafSystem):
         if not np.any(v):
             discrete_state.get_mutable_vector(self._failures).get_mutable_value()[0] += 1.0
         desired = discrete_state.get_mutable_vector(self._index).get_mutable_value()
-        q_des = desired[:self._nq]
-        q_new = np.clip(q_des + v * self._dt, self._q_lower, self._q_upper)
-        desired[self._nq:] = (q_new - q_des) / self._dt
-        desired[:self._nq] = q_new
+        integrate_within_limits(desired, v, self._q_lower, self._q_upper, self._dt, self._nq)
         discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6

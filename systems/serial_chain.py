@@ -3,7 +3,7 @@
 `read_serial_chains` walks each arm from its end-effector's body up to the world and records every
 joint it meets as an element (its fixed poses X_PF and X_MC, its axis, its q and v index; welds as
 fixed poses), and every collision capsule of the arms (its body's element, its pose in the body, its
-radius and half length). `kernels.serial_chain_geometry` then computes a step's geometry from these
+radius and half length). `kernels.chain.serial_chain_geometry` then computes a step's geometry from these
 arrays alone.
 
 Checked when it is built: end-effector positions and Jacobians against the plant's at random
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from systems import kernels
+from systems.kernels import chain as chain_kernels
 
 TOLERANCE = 1e-9  # positions [m] and Jacobians, relative to their size
 SCENE_GRAPH_TOLERANCE = 1e-3  # [m], FCL's capsule distance against the exact one (test_capsule_distance)
@@ -57,7 +57,7 @@ class SerialChains:
 
     def __post_init__(self):
         """`arrays`: all of it packed, once, in two flat buffers (floats, integers) that
-        `kernels.chain_tables` unpacks into these named arrays (views) inside compiled code: numba
+        `kernels.chain.chain_tables` unpacks into these named arrays (views) inside compiled code: numba
         unboxes each array argument of a call from Python (about 0.1 µs each), so two buffers
         instead of fourteen arrays take that off every update."""
         ne, nc = len(self.parent), len(self.cap_element)
@@ -69,7 +69,7 @@ class SerialChains:
 
     def geometry(self, q, max_distance: float):
         """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of configuration q (kernels docstring)."""
-        return kernels.serial_chain_geometry(q, self.arrays, max_distance)
+        return chain_kernels.serial_chain_geometry(q, self.arrays, max_distance)
 
 
 def read_serial_chains(plant, arms, inspector, row: dict, mask: np.ndarray) -> SerialChains:
@@ -163,9 +163,9 @@ def _check_against_plant(chains: SerialChains, plant, arms, mask, element_of_bod
         plant.SetPositions(ctx, q)
         ne = len(chains.parent)
         X_WB, a_W, o_W = np.zeros((ne, 4, 4)), np.zeros((ne, 3)), np.zeros((ne, 3))
-        kernels.chain_kinematics(q, chains.parent, chains.q_index, chains.X_PF, chains.X_MC, chains.axis, X_WB, a_W, o_W)
-        p_E, J_E = kernels.end_effector_jacobians(X_WB, a_W, o_W, chains.v_index, chains.ancestors,
-                                                  chains.ee_element, chains.p_BE, chains.nv)
+        chain_kernels.chain_kinematics(q, chains.parent, chains.q_index, chains.X_PF, chains.X_MC, chains.axis, X_WB, a_W, o_W)
+        p_E, J_E = chain_kernels.end_effector_jacobians(X_WB, a_W, o_W, chains.v_index, chains.ancestors,
+                                                        chains.ee_element, chains.p_BE, chains.nv)
         for k, a in enumerate(arms):
             J = plant.CalcJacobianSpatialVelocity(ctx, kV, a.ee_frame, z3, W, W)
             p = plant.CalcPointsPositions(ctx, a.ee_frame, z3, W)[:, 0]
@@ -176,9 +176,10 @@ def _check_against_plant(chains: SerialChains, plant, arms, mask, element_of_bod
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             c = int(np.flatnonzero(chains.cap_row == r)[0])
             X_BG = chains.X_BG[c]
-            ends_B = np.column_stack([X_BG[:3, 3] - s * chains.half_length[c] * X_BG[:3, 2] for s in (1, -1)])
-            ours = (X_WB[chains.cap_element[c]][:3, :3] @ ends_B).T + X_WB[chains.cap_element[c]][:3, 3]
-            drake = plant.CalcPointsPositions(ctx, body.body_frame(), ends_B, W).T
+            ends_B = np.zeros((2, 3))
+            chain_kernels.capsule_ends(X_BG, chains.half_length[c], ends_B)
+            ours = ends_B @ X_WB[chains.cap_element[c]][:3, :3].T + X_WB[chains.cap_element[c]][:3, 3]
+            drake = plant.CalcPointsPositions(ctx, body.body_frame(), ends_B.T, W).T
             if np.abs(ours - drake).max() > TOLERANCE * (1 + np.abs(drake).max()):
                 raise NotRepresentable(f"capsule {inspector.GetName(gid)!r} is not where the plant puts it")
             moves = np.zeros(chains.nv)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from systems import kernels
+from systems.kernels.layout import TApfRecord
+from systems.kernels.t_apf import T_APF
 from systems.apf_common import ApfLawBase
 from systems.apf_params import TApfParams
 
@@ -22,6 +23,7 @@ class TApfController(ApfLawBase):
         params.validate()
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
                          backend=params.backend, inspector=inspector, goals_input=goals_input)
-        # Eq 9–14 (kernels.t_apf_law):
-        self._set_law(kernels.T_APF, [params.zeta, params.eta, params.p1, params.transpose_gain, params.clearance_floor,
-                                      params.pair_band, self._d, self._tol])
+        # Eq 9–14 (kernels.t_apf.t_apf_law):
+        self._set_law(T_APF, TApfRecord(zeta=params.zeta, eta=params.eta, p1=params.p1, gain=params.transpose_gain,
+                                        floor=params.clearance_floor, band=params.pair_band, d=self._d,
+                                        tol=self._tol))

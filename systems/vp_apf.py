@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from systems import kernels, kernels_random
+from systems.kernels.layout import VpApfRecord
+from systems.kernels.vp_apf import VP_APF
 from systems.apf_common import ApfLawBase
 from systems.apf_params import VpApfParams
 
@@ -30,10 +29,11 @@ class VpApfController(ApfLawBase):
       Eq 21–23:  q̇ = J_E⁺ v_att + Σ_pairs J_m⁺ v_rep,  J⁺ the damped least-squares inverse
                  (λ = `damping`), J_m the translational Jacobian at this arm's witness point m.
       Algorithm 1: if ‖q̇‖ < stall_speed while ‖e‖ ≥ goal tolerance, add a random joint speed of size
-                 `disturbance_speed` to joints 1–3 (seeded: the same seed gives the same run).
+                 `disturbance_speed` to joints 1–3.
 
-    The law is `kernels.vp_apf_law` (compiled), Algorithm 1's test `kernels.stalled_arms` and its
-    random speeds `_disturbance` (drawn here, for the arms the kernel says are stalled). The desired
+    The law is `kernels.vp_apf.vp_apf_law` (compiled); Algorithm 1's test (`kernels.field.stalled_arms`)
+    and its random speeds (`kernels.disturbance`, drawn from (seed, step, arm): `np.random.default_rng((seed,
+    step, arm)).normal(size=3)`, so the same seed gives the same run) follow it in the same call. The desired
     state integrates q̇ (limited to the joint velocity limits, direction kept, then to the position
     limits) at the control period. See `ApfLawBase` for ports, state and the geometry backends.
     """
@@ -44,18 +44,12 @@ class VpApfController(ApfLawBase):
         super().__init__(plant, arms, goals, safety_distance, params.p1, control_period, goal_tolerance, q0,
                          backend=params.backend, inspector=inspector, goals_input=goals_input, memory=memory)
         self._P = params
-        self._seed = int(seed)
-        # Eq 18–23 (kernels.vp_apf_law), then Algorithm 1's test (kernels.stalled_arms):
-        self._set_law(kernels.VP_APF, [params.zeta, params.p0, params.eta, params.n, params.p1, params.goal_factor_cap,
-                                       params.damping, params.clearance_floor, params.pair_band, self._d, self._tol,
-                                       params.stall_speed, params.disturbance_speed])
-        self._first_three = np.array([a.v_indices[:3] for a in self._arms], dtype=np.int64)  # (2, 3)
+        self._seed = int(seed)  # Algorithm 1's draws (and vp_apf_plus's plans) are made from it
+        self._set_law(VP_APF, self._record(params), seed=seed)
 
-    def _disturbance(self, context, stalled: int) -> np.ndarray:
-        """Algorithm 1, step 6: escape a local minimum with a random joint speed of size
-        `disturbance_speed` on joints 1–3 of each stalled arm k (bit k of `stalled`), drawn from
-        (seed, step, arm) so that a run is reproducible: `np.random.default_rng((seed, step,
-        arm)).normal(size=3)`, drawn compiled (`kernels_random`)."""
-        step = int(round(context.get_time() / self._dt))
-        return kernels_random.disturbance(self._seed, step, stalled, self._first_three, self._nv,
-                                          self._P.disturbance_speed)
+    def _record(self, params: VpApfParams) -> VpApfRecord:
+        """The law's parameter record (`kernels.layout`): Eq 18–23's and Algorithm 1's parameters."""
+        return VpApfRecord(zeta=params.zeta, p0=params.p0, eta=params.eta, n=params.n, p1=params.p1,
+                           cap=params.goal_factor_cap, damping=params.damping, floor=params.clearance_floor,
+                           band=params.pair_band, d=self._d, tol=self._tol, stall_speed=params.stall_speed,
+                           disturbance_speed=params.disturbance_speed)

@@ -50,10 +50,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 
-from systems import kernels_plus
 from systems.apf_params import VpApfPlusParams
-from systems.kernels_plus import (CLOSE, FLAG, MEMORY, PLANNING_TIME, REPLANS, SPEED, TIMER, YIELD_T0,  # noqa: F401
-                                  YIELDED, YIELDING, S)
+from systems.kernels.layout import VpApfPlusRecord
+from systems.kernels.vp_apf_plus import (CLOSE, FLAG, MEMORY, PLANNING_TIME, REPLANS, SPEED,  # noqa: F401
+                                         TIMER, VP_APF_PLUS, YIELD_T0, YIELDED, YIELDING, S, pack_plan)
 from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
@@ -79,11 +79,11 @@ class Plan:
     conflict: bool
     kind: str
 
-    table: np.ndarray = field(init=False, repr=False)  # derived: the compiled update's `plan` (kernels_plus.pack_plan)
+    table: np.ndarray = field(init=False, repr=False)  # derived: the compiled update's `plan` (pack_plan)
 
     def __post_init__(self):
         flags = (self.kind != "none", self.yielding, self.conflict)  # goal posture found, yielding arm, conflict
-        object.__setattr__(self, "table", kernels_plus.pack_plan(self.W, self.E, self.T, self.D, self.targets, flags))
+        object.__setattr__(self, "table", pack_plan(self.W, self.E, self.T, self.D, self.targets, flags))
 
 
 class VpApfPlusController(VpApfController):
@@ -111,10 +111,13 @@ class VpApfPlusController(VpApfController):
         self._q0 = np.asarray(q0, dtype=float)
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
         P = params
-        self._set_law(kernels_plus.VP_APF_PLUS, np.r_[self._params[:11], [  # VP-APF's Eq 18–23 parameters, then ours:
-            P.posture_gain, P.track_error, P.path_acceleration, P.critical_clearance, P.limit_band, P.limit_gain,
-            P.circulation, P.watchdog_speed, P.watchdog_time, P.stall_speed, P.disturbance_speed, self._dt,
-            float(P.goal_posture), float(P.null_space), float(P.watchdog), P.damper_rate]], on_ee=self._on_ee)
+        self._set_law(VP_APF_PLUS, VpApfPlusRecord(  # VP-APF's Eq 18–23 and Algorithm 1's parameters, then ours
+            **self._record(params)._asdict(), posture_gain=P.posture_gain, track_error=P.track_error,
+            path_acceleration=P.path_acceleration, critical_clearance=P.critical_clearance, limit_band=P.limit_band,
+            limit_gain=P.limit_gain, circulation=P.circulation, watchdog_speed=P.watchdog_speed,
+            watchdog_time=P.watchdog_time, dt=self._dt, goal_posture=float(P.goal_posture),
+            null_space=float(P.null_space), watchdog=float(P.watchdog), damper_rate=P.damper_rate),
+            on_ee=self._on_ee, seed=seed)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self._direct_plan(self._q0, self._goals)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,

@@ -127,13 +127,14 @@ class TestAgainstSceneGraph(unittest.TestCase):
 
 
 class TestCompiledCapsulePairs(unittest.TestCase):
-    """`kernels.capsule_pairs` (the compiled path: broad phase, Section 3.1, witnesses on the surfaces)
+    """`kernels.segment.capsule_pairs` (the compiled path: broad phase, Section 3.1, witnesses on the surfaces)
     against `capsule_distance` pair by pair."""
 
     def test_random_capsules(self):
         from pydrake.math import RigidTransform, RollPitchYaw
 
-        from systems.kernels import capsule_pairs
+        from systems.kernels.chain import capsule_ends
+        from systems.kernels.segment import capsule_pairs
         rng = np.random.default_rng(4)
         checked = 0
         for _ in range(100):
@@ -142,10 +143,11 @@ class TestCompiledCapsulePairs(unittest.TestCase):
             X_BG = np.array([RigidTransform(RollPitchYaw(rng.uniform(-np.pi, np.pi, 3)),
                                             rng.uniform(-0.6, 0.6, 3)).GetAsMatrix4() for _ in range(nc)])
             radius, half = rng.uniform(0.02, 0.1, nc), rng.uniform(0.0, 0.3, nc)
-            X_WB = np.eye(4)[None].repeat(1, axis=0)
             bound = 0.3
-            dist, n_l, p_l, p_r, left, right = capsule_pairs(X_WB, np.zeros(nc, np.int64), X_BG, radius, half,
-                                                             n_left, bound)
+            axes = np.zeros((nc, 2, 3))
+            for c in range(nc):
+                capsule_ends(X_BG[c], half[c], axes[c])
+            dist, n_l, p_l, p_r, left, right = capsule_pairs(axes, radius, half, n_left, bound)
             ends = [(X[:3, 3] - h * X[:3, 2], X[:3, 3] + h * X[:3, 2]) for X, h in zip(X_BG, half)]
             found = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(left, right))}
             for i in range(n_left):

@@ -11,7 +11,7 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
 from systems.clearance_monitor import ArmClearanceMonitor
-from systems.kernels import segment_closest
+from systems.kernels.segment import segment_closest
 
 RADIUS, LENGTH = 0.05, 0.3
 # Capsule axes in the z = 0 plane at these angles; the second capsule 1e-9 m inside the first.

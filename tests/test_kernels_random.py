@@ -1,11 +1,11 @@
-"""Algorithm 1's compiled draw (`systems/kernels_random.py`) against NumPy's generator, bit for bit."""
+"""Algorithm 1's compiled draw (`systems/kernels/disturbance.py`) against NumPy's generator, bit for bit."""
 
 import unittest
 
 import numpy as np
 from numba.np.random._constants import ziggurat_nor_r
 
-from systems import kernels_random
+from systems.kernels import disturbance as kernels_random
 
 
 class TestSeededNormal(unittest.TestCase):

@@ -55,17 +55,22 @@ class TestSerialChains(unittest.TestCase):
 
 class TestLawTables(unittest.TestCase):
     def test_packed_tables_unpack_into_the_same_arrays(self):
-        # What a law's update reads is packed once into two buffers (kernels.pack_law_tables) and
+        # What a law's update reads is packed once into two buffers (layout.pack_law_tables) and
         # unpacked inside the kernels (law_tables): every part comes back equal, in shape and value.
-        from systems.kernels import law_tables, limit_tables, pack_law_tables, pack_limits
+        from systems.kernels.layout import law_tables, pack_law_tables
         rng = np.random.default_rng(3)
         chain = (rng.normal(size=17), rng.integers(0, 9, size=11))
         mask, prm = (rng.random((14, 12)) > 0.5).astype(float), rng.normal(size=13)
         lim = (np.arange(12) // 6, rng.random(12) + 1.0, -rng.random(12), rng.random(12), 0.001, 12)
         on_ee = rng.random(14) > 0.5
-        for chain_in, on_ee_in in ((chain, on_ee), (None, None)):
-            c, m, p, limits, bound, ee = law_tables(*pack_law_tables(chain_in, mask, prm, pack_limits(*lim), 0.35,
-                                                                     on_ee_in))
+        first_three = np.array([[0, 1, 2], [6, 7, 8]])
+        for chain_in, on_ee_in, seed in ((chain, on_ee, 2**63 - 1), (None, None, 0)):
+            t = law_tables(*pack_law_tables(chain=chain_in, mask=mask, prm=prm, arm_of_v=lim[0], v_limit=lim[1],
+                                            q_lower=lim[2], q_upper=lim[3], dt=lim[4], max_distance=0.35,
+                                            on_ee=on_ee_in, seed=seed, first_three=first_three))
+            c, m, p, limits, bound, ee = t.chain, t.mask, t.prm, t.limits, t.max_distance, t.on_ee
+            self.assertEqual(t.seed, seed)
+            np.testing.assert_array_equal(t.first_three, first_three)
             if chain_in is None:
                 self.assertEqual((len(c[0]), len(c[1])), (0, 0))
                 np.testing.assert_array_equal(ee, np.zeros(14))
@@ -76,15 +81,15 @@ class TestLawTables(unittest.TestCase):
             np.testing.assert_array_equal(m, mask)
             np.testing.assert_array_equal(p, prm)
             self.assertEqual(bound, 0.35)
-            arm_of_v, v_limit, q_lower, q_upper, dt, nq = limit_tables(limits)
+            arm_of_v, v_limit, q_lower, q_upper, dt, nq = limits
             for got, want in zip((arm_of_v, v_limit, q_lower, q_upper), lim[:4]):
                 np.testing.assert_array_equal(got, want)
             self.assertEqual((dt, nq), (0.001, 12))
 
     def test_packed_plan_unpacks_into_the_same_arrays(self):
-        # vp_apf_plus's plan is one float buffer (kernels_plus.pack_plan), its flags held as floats:
+        # vp_apf_plus's plan is one float buffer (kernels.vp_apf_plus.pack_plan), its flags held as floats:
         # plan_tables gives back every table and the flags as integers (a yielding arm of −1 included).
-        from systems.kernels_plus import pack_plan, plan_tables
+        from systems.kernels.vp_apf_plus import pack_plan, plan_tables
         rng = np.random.default_rng(4)
         K, nq = 7, 12
         W, E, T = rng.normal(size=(K, nq)), rng.normal(size=(K, 2, 3)), rng.random(K - 1)

@@ -11,7 +11,8 @@ from diagrams.scenario import Scenario, load_scenario
 from diagrams.simulation import build_simulation
 from models.dh import DualArmSpec, forward_kinematics, link_segment, paper_arm
 from models.generate import write_package
-from systems.apf_common import TELEMETRY, damped_pinv_apply
+from systems.apf_common import TELEMETRY
+from tests.reference import damped_pinv_apply
 from systems.capsule_distance import capsule_distance
 
 T = {name: i for i, name in enumerate(TELEMETRY)}
@@ -175,7 +176,7 @@ class TestVpApfSystem(unittest.TestCase):
         self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
 
     def test_compiled_damped_inverse_equals_numpys(self):
-        from systems.kernels import add_damped_pinv, cholesky_solve3
+        from systems.kernels.linalg import add_damped_pinv, cholesky_solve3
         rng = np.random.default_rng(8)
         for _ in range(50):
             J, v = rng.normal(size=(3, 12)), rng.normal(size=3)

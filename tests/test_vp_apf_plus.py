@@ -7,9 +7,11 @@ import numpy as np
 
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
-from systems.apf_common import TELEMETRY, damped_pinv_apply, law_state
-from systems.kernels_plus import (circulation_axis, joint_velocity, joint_velocity_within_limits, null_space_projector,
-                                  velocity_damper)
+from systems.apf_common import TELEMETRY, law_state
+from systems.kernels.linalg import null_space_projector
+from systems.kernels.vp_apf_plus import (circulation_axis, joint_velocity, joint_velocity_within_limits,
+                                         velocity_damper)
+from tests.reference import damped_pinv_apply
 from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING
 
 T = {name: i for i, name in enumerate(TELEMETRY)}

@@ -1,11 +1,13 @@
-"""Algorithm 1's random disturbance, compiled: the draw `vp_apf` has always made,
+"""Algorithm 1's random disturbance, compiled (drawn inside the laws' update): the draw `vp_apf` has always made,
 `np.random.default_rng((seed, step, arm)).normal(size=3)`, written out so that the update draws it
 inside numba instead of building a NumPy generator (21 µs hot, per stalled arm and update).
 
 The draw is NumPy's, bit for bit (tests/test_kernels_random.py compares them): SeedSequence's
 entropy mixing of (seed, step, arm) into PCG64's 128-bit state and increment, PCG64's step and
 XSL-RR output, and NumPy's ziggurat for the standard normal, with the ziggurat tables numba ships
-for its own NumPy-compatible generators (`numba.np.random._constants`). All arithmetic is on
+for its own NumPy-compatible generators (`numba.np.random._constants`, numba's one module this
+project reads that numba does not document: imported here alone, and the bit-for-bit test fails
+loudly if numba changes it). All arithmetic is on
 uint64 words that never overflow (32-bit products, 64-bit sums through `_add64`), so that
 `NUMBA_DISABLE_JIT=1` runs it as plain Python with NumPy's scalars and gets the same numbers.
 """
@@ -18,6 +20,7 @@ import numpy as np
 from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
 
 from systems.kernels import jit
+from systems.kernels.layout import MODE_DISTURBED, TEL_MODE
 
 _U = np.uint64
 _M32, _M64 = _U(0xFFFFFFFF), _U(0xFFFFFFFFFFFFFFFF)
@@ -193,3 +196,21 @@ def disturbance(seed, step, stalled, joints, nv, speed):
             for i in range(3):
                 u[joints[k, i]] = speed * w[i] / norm
     return u
+
+
+@jit
+def disturb(qd, tel, stalled, seed, step, joints, speed):
+    """Algorithm 1, step 6, on the law's command: q̇ += `disturbance(...)` for the stalled arms
+    (bit k: arm k), whose mode becomes `disturbed` in the telemetry."""
+    u = disturbance(seed, step, stalled, joints, len(qd), speed)
+    for j in range(len(qd)):
+        qd[j] += u[j]
+    mark_disturbed(tel, stalled)
+
+
+@jit
+def mark_disturbed(tel, stalled):
+    """The stalled arms' (bit k: arm k) mode is `disturbed`."""
+    for k in range(2):
+        if stalled >> k & 1:
+            tel[TEL_MODE + k] = MODE_DISTURBED

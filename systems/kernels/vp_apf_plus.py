@@ -1,0 +1,294 @@
+"""`vp_apf_plus`'s update: VP-APF (Eq 18–23) towards a reference moving along a plan, with null-space
+terms, joint-limit locking, the watchdog's timers, optional circulation, Algorithm 1's disturbance
+and a velocity damper (the law is described in `systems/vp_apf_plus.py`)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from systems.kernels import jit
+from systems.kernels.chain import serial_chain_geometry
+from systems.kernels.command import command
+from systems.kernels.disturbance import disturbance, mark_disturbed
+from systems.kernels.field import (PINV, arm_modes, arm_speeds2, attraction_speed, goal_distance_coefficients,
+                                   map_into, pair_repulsions, select_pairs, stalled_arms)
+from systems.kernels.layout import LawKernels, law_tables, read_vp_apf_plus, state_parts, write_telemetry
+from systems.kernels.linalg import add_damped_pinv, dot, dot_n, mat_mat_into, mat_vec, norm, null_space_projector
+
+# plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
+# PLANNING_TIME (the wall time of the plans so far, s) is written by the planning events, never here.
+S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME = range(10)
+MEMORY = 10
+
+
+@jit
+def path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error, acceleration, dt):
+    """The reference at progress s along the plan (W: waypoints, E: end-effector positions, T:
+    segment times, D: largest-joint distance left), and the progress's next value (in mem).
+
+    s advances at the segment's speed times the tracking gate (1 − e/track_error), e the largest
+    joint error of the commanded posture, within the path's acceleration: ramped up from the last
+    speed and down so that it can stop at the end (no velocity steps). Returns (q_ref, p_ref,
+    q̇_ff, on_path); at the end q_ref is the last waypoint, p_ref the targets and q̇_ff zero."""
+    s, K = mem_old[S], W.shape[0]
+    if K > 1 and s < K - 1:
+        i = int(s)
+        f = s - i
+        q_ref = W[i] + f * (W[i + 1] - W[i])
+        p_ref = E[i] + f * (E[i + 1] - E[i])
+        error = 0.0  # the largest joint error of the commanded posture
+        for j in range(len(q_ref)):
+            error = max(error, abs(q_ref[j] - q_des[j]))
+        gate = max(0.0, 1.0 - error / track_error)
+        step = D[i] - D[i + 1]  # this segment's largest joint step [rad]
+        speed = min(gate * step / T[i], mem_old[SPEED] + acceleration * dt,
+                    math.sqrt(max(2.0 * acceleration * (D[i] - f * step), 0.0)))
+        mem[SPEED] = speed
+        s_dot = speed / max(step, 1e-12)
+        mem[S] = min(s + s_dot * dt, K - 1.0)
+        return q_ref, p_ref, s_dot * (W[i + 1] - W[i]), True
+    mem[SPEED] = 0.0
+    return W[K - 1].copy(), targets.copy(), np.zeros(W.shape[1]), False
+
+
+@jit
+def limit_speed(q, q_ref, q_lower, q_upper, band, gain):
+    """Joint-limit avoidance: gain × depth inside the limit band, away from the limit; the band is
+    narrowed to the reference posture's own distance to the limit (a goal posture near a limit is
+    not fought)."""
+    out = np.zeros(len(q))
+    if gain == 0.0 or band == 0.0:
+        return out
+    for j in range(len(q)):
+        band_lo = min(band, max(q_ref[j] - q_lower[j], 0.0))
+        band_hi = min(band, max(q_upper[j] - q_ref[j], 0.0))
+        out[j] = gain * (max(0.0, band_lo - (q[j] - q_lower[j])) - max(0.0, band_hi - (q_upper[j] - q[j])))
+    return out
+
+
+@jit
+def joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping):
+    """Eq 21–23 with the null-space terms:
+         q̇ = q̇_ff + Σ_arms J_E⁺ v_att + N (posture + limits)
+              + Σ_witnesses [β (J_m N)⁺ + (1 − β) J_m⁺] v_w,
+    J⁺ the damped inverse (Eq 21–22); the joints outside `free` taken out of every Jacobian and term
+    (beta is ignored without the null space: every repulsion acts in full, as Eq 22)."""
+    nv = J_E.shape[2]
+    if free.min() < 1.0:
+        J_E = J_E * free
+        J_w = J_w * free
+    N = null_space_projector(J_E, arm_of_v) if null_space else np.eye(nv)
+    qd = qd_ff * free + mat_vec(N, posture * free)
+    for k in range(2):
+        map_into(qd, J_E[k, 3:], V_att[k], PINV, damping)                             # Eq 21
+    JN = np.empty((3, nv))
+    for r in range(J_w.shape[0]):
+        b = beta[r] if null_space else 0.0
+        if b < 1.0:
+            add_damped_pinv(qd, J_w[r], V_w[r], damping, 1.0 - b)                      # Eq 22
+        if b > 0.0:
+            mat_mat_into(JN, J_w[r], N)
+            add_damped_pinv(qd, JN, V_w[r], damping, b)                                # in the null space
+    return qd
+
+
+@jit
+def joint_velocity_within_limits(J_E, J_w, V_att, V_w, beta, posture, qd_ff, q_des, q_lower, q_upper, null_space,
+                                 arm_of_v, damping):
+    """`joint_velocity` with the joints at their limits that it pushes further taken out of every
+    Jacobian and term, and the rest re-solved (saturation in the null space, Flacco, De Luca & Khatib
+    2012), until no free joint is pushed into its limit (at most one solve per joint): else the
+    clamp at the limit eats the end-effector's motion, and a joint that only a re-solve pushes into
+    its limit would be clamped, freed and clamped again on alternate updates (a limit cycle)."""
+    nv = J_E.shape[2]
+    free = np.ones(nv)
+    qd = joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+    for _ in range(nv):
+        locked = False
+        for j in range(nv):
+            if free[j] > 0.0 and ((q_des[j] <= q_lower[j] + 1e-9 and qd[j] < 0.0)
+                                  or (q_des[j] >= q_upper[j] - 1e-9 and qd[j] > 0.0)):
+                free[j] = 0.0
+                locked = True
+        if not locked:
+            break
+        qd = joint_velocity(J_E, J_w, V_att, V_w, beta, posture, qd_ff, free, null_space, arm_of_v, damping)
+    return qd
+
+
+@jit
+def circulation_axis(n_hat, v_rel):
+    """The rotation axis a = n̂ × t̂₀ of a pair's circulation, t̂₀ the part of the nominal relative
+    motion (left minus right attraction) perpendicular to n̂; head-on, the world z axis's
+    right-hand turn about n̂ (then x)."""
+    t = v_rel - dot(v_rel, n_hat) * n_hat
+    if norm(t) < 1e-6:
+        ref = np.array((0.0, 0.0, 1.0)) if abs(n_hat[2]) < 0.9 else np.array((1.0, 0.0, 0.0))
+        t = np.cross(ref, n_hat)
+    a = np.cross(n_hat, t)
+    return a / norm(a)
+
+
+@jit
+def velocity_damper(qd, G, bound, passes):
+    """The velocity damper: G q̇ ≥ bound row by row (G_i = ∂d_i/∂q of a repelling pair, bound_i =
+    −γ ρ_i: no pair closes faster than γ times its clearance, the form of NEO, mink and pink's
+    barrier). A violated row is met by the least-norm change of q̇ along its gradient, over a few
+    passes (the rows are few and nearly independent). Changes qd in place."""
+    for _ in range(passes):
+        worst, gap = -1, -1e-12
+        for t in range(len(bound)):
+            g = dot_n(G[t], qd) - bound[t]
+            if g < gap:
+                worst, gap = t, g
+        if worst < 0:
+            return
+        qd -= G[worst] * (gap / max(dot_n(G[worst], G[worst]), 1e-12))
+
+
+@jit
+def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee,
+                    W, E, T, D, targets, plan_flags, mem_old, mem, P, limits, seed, first_three, step, tel):
+    """One update of `vp_apf_plus` (systems/vp_apf_plus.py's docstring gives the equations).
+
+    plan_flags = (goal posture found, yielding arm or −1, conflict); P is a `VpApfPlusRecord`.
+    Algorithm 1's disturbance (for an arm whose path is done, away from its target and slower than
+    stall_speed) is drawn for this control step and added before the velocity damper. Returns
+    (q̇, the disturbed arms as bits)."""
+    has_posture, yielding, conflict = plan_flags[0] > 0, plan_flags[1], plan_flags[2] > 0
+    null_space = P.null_space > 0.0
+    nv = J_E.shape[2]
+
+    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, D, targets, q_des, mem_old, mem, P.track_error,
+                                                  P.path_acceleration, P.dt)
+    v_att, en = np.zeros((2, 3)), np.zeros(2)
+    for k in range(2):
+        v_att[k] = attraction_speed(p_ref[k] - p_E[k], P.zeta, P.p0)           # Eq 18, moving goal
+        en[k] = norm(targets[k] - p_E[k])                                     # Eq 15's goal distance
+    posture = limit_speed(q, q_ref, limits.q_lower, limits.q_upper, P.limit_band, P.limit_gain)
+    if P.goal_posture > 0.0 and has_posture:
+        posture += P.posture_gain * (q_ref - q)
+
+    # The repulsions (+ circulation) at the kept pairs' witnesses (left rows, then right rows), and
+    # how much of each goes to the null space.
+    d_min, keep, weights = math.inf, np.zeros(0, np.int64), np.zeros(0)
+    c_left = c_right = (0.0, 0.0)
+    if len(dist):
+        d_min, keep, weights = select_pairs(dist, P.band)
+        c_left = goal_distance_coefficients(en[0], P.eta, P.n, P.cap)          # Eq 15–17, 20
+        c_right = goal_distance_coefficients(en[1], P.eta, P.n, P.cap)
+    J_w, V_w, s, closest = pair_repulsions(p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, keep, weights,
+                                           c_left, c_right, P.d, P.floor, P.p1)  # Eq 19–20
+    m = len(keep)
+    beta = np.zeros(2 * m)
+    axes_old = mem_old[MEMORY:].reshape(-1, 3)
+    axes = mem[MEMORY:].reshape(-1, 3)
+    rows = int(math.sqrt(axes.shape[0]))
+    axes[:] = 0.0
+    for t in range(m):
+        i = keep[t]
+        if P.circulation > 0.0:
+            # Mirror-image tangential speeds about the axis the pair was given when it came into range.
+            slot = row_l[i] * rows + row_r[i]
+            a = axes_old[slot]
+            if not a.any():
+                a = circulation_axis(n_l[i], v_att[0] - v_att[1])
+            axes[slot] = a
+            t_hat = np.cross(a, n_l[i])
+            nt = norm(t_hat)
+            if nt > 1e-9:
+                for c in range(3):
+                    V_w[t, c] += P.circulation * s[t] * t_hat[c] / nt
+                    V_w[m + t, c] -= P.circulation * s[m + t] * t_hat[c] / nt
+        # Task priority away from d, Eq 22's full repulsion inside critical_clearance and on E's link.
+        b = min(max(dist[i] - P.d, 0.0) / max(P.critical_clearance, 1e-12), 1.0)
+        beta[t] = 0.0 if on_ee[row_l[i]] else b
+        beta[m + t] = 0.0 if on_ee[row_r[i]] else b
+
+    qd = joint_velocity_within_limits(J_E, J_w, v_att, V_w, beta, posture, qd_ff, q_des, limits.q_lower,
+                                      limits.q_upper, null_space, limits.arm_of_v, P.damping)
+
+    # The watchdog (on the undisturbed command): both arms slow, away from their targets (on
+    # conflicting goals only the leader's counts: the follower stops where d allows).
+    speed2 = arm_speeds2(qd, limits.arm_of_v)
+    slow = max(speed2[0], speed2[1]) < P.watchdog_speed * P.watchdog_speed
+    away = (en[1 - yielding] if conflict and yielding >= 0 else max(en[0], en[1])) >= P.tol
+    mem[TIMER] = mem_old[TIMER] + P.dt if (slow and away) else 0.0
+    mem[CLOSE] = 1.0 if (m > 0 and d_min - P.d < P.p1) else 0.0
+    mem[FLAG] = 1.0 if (P.watchdog > 0.0 and mem[TIMER] >= P.watchdog_time) else mem_old[FLAG]
+
+    v_l, v_r = (V_w[closest], V_w[m + closest]) if closest >= 0 else (np.zeros(3), np.zeros(3))
+    write_telemetry(tel, d_min, P.d, keep[closest] if closest >= 0 else -1, p_l, p_r, v_att, v_l, v_r,
+                    arm_modes(en, P.tol, m > 0), en, m)
+    # Algorithm 1 only once the path is done: an arm that waits for its turn on the path is slow on purpose.
+    stalled = 0 if on_path else stalled_arms(speed2, en, P.tol, P.stall_speed, P.disturbance_speed)
+    if stalled:
+        qd += disturbance(seed, step, stalled, first_three, nv, P.disturbance_speed)
+        mark_disturbed(tel, stalled)
+    if P.damper_rate > 0.0 and m:
+        # The velocity damper's rows: ḋ_i = G_i q̇ = n̂ᵀ (J_left − J_right) q̇ ≥ −γ ρ_i.
+        G, bound = np.zeros((m, nv)), np.zeros(m)
+        for t in range(m):
+            n = n_l[keep[t]]
+            for c in range(nv):
+                G[t, c] = (n[0] * (J_w[t, 0, c] - J_w[m + t, 0, c]) + n[1] * (J_w[t, 1, c] - J_w[m + t, 1, c])
+                           + n[2] * (J_w[t, 2, c] - J_w[m + t, 2, c]))
+            bound[t] = -P.damper_rate * max(dist[keep[t]] - P.d, 0.0)
+        velocity_damper(qd, G, bound, 3)
+    return qd, stalled
+
+
+def pack_plan(W, E, T, D, targets, flags) -> np.ndarray:
+    """A plan's tables as the kernels' `plan` argument: one flat buffer (K, nq and the three flags,
+    small integers held exactly as floats, then W, E, T, D and the targets), which `plan_tables`
+    unpacks."""
+    return np.concatenate([[W.shape[0], W.shape[1]], flags, W.ravel(), E.ravel(), T, D,
+                           targets.ravel()]).astype(float)
+
+
+@jit
+def plan_tables(plan):
+    """(W, E, T, D, targets, flags) from `pack_plan`'s buffer (views, and the flags as integers; see
+    `Plan`)."""
+    K, nq = int(plan[0]), int(plan[1])
+    flags = (int(plan[2]), int(plan[3]), int(plan[4]))
+    i = 5
+    W = plan[i:i + K * nq].reshape((K, nq))
+    i += K * nq
+    E = plan[i:i + 6 * K].reshape((K, 2, 3))
+    i += 6 * K
+    T = plan[i:i + K - 1]
+    i += K - 1
+    D = plan[i:i + K]
+    i += K
+    return W, E, T, D, plan[i:i + 6].reshape((2, 3)), flags
+
+
+@jit
+def vp_apf_plus_step(state, plan, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, step):
+    """`vp_apf_plus_law` and the command on a step's geometry. x's memory holds its current values on
+    entry (Drake's discrete update starts from a copy of the state) and its next ones on return;
+    `plan` is `Plan.table` (`pack_plan`). Returns the disturbed arms (bit k: arm k)."""
+    tables = law_tables(floats, ints)
+    desired, tel, mem = state_parts(x, tables.limits.nq)
+    W, E, T, D, targets, plan_flags = plan_tables(plan)
+    nq = tables.limits.nq
+    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r,
+                                  tables.mask, tables.on_ee, W, E, T, D, targets, plan_flags, mem.copy(), mem,
+                                  read_vp_apf_plus(tables.prm), tables.limits, tables.seed, tables.first_three,
+                                  step, tel)
+    command(desired, qd, tables.limits)
+    return stalled
+
+
+@jit
+def vp_apf_plus_update(state, plan, x, floats, ints, step):
+    """The compiled path's vp_apf_plus update: the serial chains' geometry, then `vp_apf_plus_step`."""
+    tables = law_tables(floats, ints)
+    geometry = serial_chain_geometry(state[:tables.limits.nq], tables.chain, tables.max_distance)
+    return vp_apf_plus_step(state, plan, *geometry, x, floats, ints, step)
+
+
+VP_APF_PLUS = LawKernels(vp_apf_plus_step, vp_apf_plus_update)
