@@ -37,6 +37,8 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     except ValueError as e:  # a robot the law cannot drive, or a backend it cannot use
         raise ScenarioError(str(e)) from None
     builder.AddNamedSystem(scenario.method, law)
+    if isinstance(law, ApfLawBase):
+        law.compile_kernels()  # here, not inside any timed run
     if law.HasInputPort("estimated_state"):
         builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
         builder.Connect(station.query_output, law.GetInputPort("query_object"))

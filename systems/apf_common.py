@@ -48,6 +48,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Demultiplexer
 
+from systems import kernels
 from systems.kernels import layout
 from systems.kernels.layout import (MODE_DISTURBED, MODE_FREE, MODE_REACHED, MODE_REPULSING,  # noqa: F401
                                     TELEMETRY, LawKernels, pack_law_tables)
@@ -137,8 +138,8 @@ class ApfLawBase(LeafSystem):
         # The telemetry's two columns written here, not by the kernels (`layout.state_parts`).
         self._update_time = self._parts["telemetry"].start + layout.TEL_UPDATE_TIME
         self._fallback = self._parts["telemetry"].start + layout.TEL_FALLBACK
-        x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv), np.zeros(len(TELEMETRY)), memory]
-        self._state_index = self.DeclareDiscreteState(BasicVector(x0))
+        self._x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(self._nv), np.zeros(len(TELEMETRY)), memory]
+        self._state_index = self.DeclareDiscreteState(BasicVector(self._x0))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
         self.DeclareStateOutputPort("state", self._state_index)
 
@@ -186,7 +187,8 @@ class ApfLawBase(LeafSystem):
         self._is_left = [k == 0 for k in arm_of_row]
         self.backend, self.backend_reason = "scene_graph", None
         try:
-            chains = read_serial_chains(plant, self._arms, inspector, row, self._mask)
+            with kernels.compiling("serial-chain"):
+                chains = read_serial_chains(plant, self._arms, inspector, row, self._mask)
         except NotRepresentable as e:
             if self._backend_wanted == "compiled":
                 raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
@@ -202,7 +204,9 @@ class ApfLawBase(LeafSystem):
         if self._fallback_chains is None:
             return
         try:
-            check_against_scene_graph(self._fallback_chains, self._plant, scene_graph, diagram, self._arms, self._row)
+            with kernels.compiling("capsule-distance"):
+                check_against_scene_graph(self._fallback_chains, self._plant, scene_graph, diagram, self._arms,
+                                          self._row)
         except NotRepresentable as e:
             if self._backend_wanted == "compiled":
                 raise ValueError(f"backend compiled cannot drive this robot: {e}") from None
@@ -220,6 +224,27 @@ class ApfLawBase(LeafSystem):
             chain=self._chain_arrays if self._chains is not None else None, mask=self._mask, prm=params,
             arm_of_v=self._arm_of_v, v_limit=self._v_limit, q_lower=self._q_lower, q_upper=self._q_upper,
             dt=self._dt, max_distance=self._bound, on_ee=on_ee, seed=seed, first_three=first_three)
+
+    def compile_kernels(self) -> None:
+        """Compile (or load from numba's cache) the law's update before a run, so that no reported
+        wall time holds the compile: one update on copies of the initial state, through the backend
+        the law runs on; nothing of the law changes."""
+        x = self._x0.copy()
+        state = np.r_[x[:self._nq], np.zeros(self._nv)]
+        inputs = self._initial_inputs()
+        floats, ints = self._tables
+        with kernels.compiling(self.get_name() or "law"):
+            if self._chains is not None:
+                self._kernels.update(state, *inputs, x, floats, ints, 0)
+            else:
+                m, nv = 0, self._nv
+                geometry = (np.zeros((2, 3)), np.zeros((2, 6, nv)), np.zeros(m), np.zeros((m, 3)), np.zeros((m, 3)),
+                            np.zeros((m, 3)), np.zeros(m, np.int64), np.zeros(m, np.int64))
+                self._kernels.step(state, *inputs, *geometry, x, floats, ints, 0)
+
+    def _initial_inputs(self) -> tuple:
+        """`_inputs` without a context: the law's inputs at its construction."""
+        return (self._goals,)
 
     def _goals_now(self, context) -> np.ndarray:
         return self._goals if self._goal_port is None else self._goal_port.Eval(context).reshape(2, 3)

@@ -276,6 +276,9 @@ class VpApfPlusController(VpApfController):
         """The law's input after the estimated state: the plan's table (`Plan.table`)."""
         return (context.get_abstract_state(self._plan_index).get_value().table,)
 
+    def _initial_inputs(self) -> tuple:
+        return (self._direct_plan(self._q0, self._goals).table,)
+
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
         kind of the last plan and the plans' wall time (s)."""

@@ -121,8 +121,11 @@ class TestAgainstSceneGraph(unittest.TestCase):
         # Drake's capsule–capsule distance is iterative (FCL): it lies above the exact minimum
         # (checked against a scipy minimisation), never below it, by at most 2.5e-4 m on 20,000
         # uniform random poses and by 6.1e-4 m in the worst pose hypothesis found near contact.
-        # So: ours is never above Drake's, and at most 1e-3 m below it.
-        self.assertLessEqual(ours, pair.distance + 1e-9)
+        # So: ours is never above Drake's, and at most 1e-3 m below it. Penetrating capsules' depth
+        # comes from FCL's EPA, iterative too, and may lie on either side (3.7e-7 m above ours at a
+        # 9 cm penetration): there only the 1e-3 m bound holds.
+        if pair.distance >= 0.0:
+            self.assertLessEqual(ours, pair.distance + 1e-9)
         self.assertAlmostEqual(ours, pair.distance, delta=1e-3)
 
 

@@ -29,3 +29,37 @@ keeps the machine code in `__pycache__`, so only the first run on a checkout com
 from numba import njit
 
 jit = njit(cache=True)
+
+
+class compiling:
+    """A context manager around a first call into compiled code: where the call takes longer than
+    `notice_after` seconds (numba compiling, not loading its cache), it says so once on stderr, and
+    how long it took, so that a first run on a checkout is not silent."""
+
+    def __init__(self, what: str, notice_after: float = 1.0):
+        self._what, self._after = what, notice_after
+
+    def __enter__(self):
+        import sys
+        import threading
+        import time
+        self._t0 = time.perf_counter()
+        self._said = threading.Event()
+
+        def notice():
+            self._said.set()
+            print(f"compiling the {self._what} kernels (once per checkout; numba caches them) ...", end="",
+                  file=sys.stderr, flush=True)
+        self._timer = threading.Timer(self._after, notice)
+        self._timer.daemon = True
+        self._timer.start()
+        return self
+
+    def __exit__(self, *exc):
+        import sys
+        import time
+        self._timer.cancel()
+        self._timer.join()
+        if self._said.is_set():
+            print(f" done in {time.perf_counter() - self._t0:.1f} s", file=sys.stderr, flush=True)
+        return False
