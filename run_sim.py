@@ -385,6 +385,30 @@ def run_perf_cli(args) -> int:
     return 0
 
 
+# One line on each method (README: Methods).
+METHOD_LINES = {
+    "hold": "the start state held: plant, PIDs and gravity alone (a run's cost floor)",
+    "quintic": "the paper's collision-blind baseline: a quintic joint trajectory to an IK goal (Figures 6-7)",
+    "t_apf": "the traditional APF (Eq 9-14), forces through the Jacobian transpose",
+    "vp_apf": "the paper's VP-APF (Eq 15-23, Algorithms 1-2): speeds through the damped pseudo-inverse",
+    "vp_apf_plus": "ours: VP-APF with a goal posture, a planned path, null-space repulsion, a watchdog, a damper",
+    "diffik_qp": "Drake's DifferentialInverseKinematicsSystem with collision constraints (the QP peer)",
+}
+
+
+def print_list() -> None:
+    """The built-in scenarios (each with the first line of its file's comment) and the methods."""
+    from diagrams.scenario import SCENARIO_DIR
+    print("scenarios (run_sim.py run NAME, or --scenario-file PATH for your own):")
+    for name in builtin_scenarios():
+        text = (SCENARIO_DIR / f"{name}.yaml").read_text().splitlines()
+        first = next((line.lstrip("# ").strip() for line in text if line.startswith("#")), "")
+        print(f"  {name:12s} {first}")
+    print("methods (--method M):")
+    for name in METHODS:
+        print(f"  {name:12s} {METHOD_LINES[name]}")
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
@@ -397,8 +421,7 @@ def main(argv=None) -> int:
         elif command == "run" and args.compare:
             command = "compare"
         if command == "list":
-            print("scenarios: " + " ".join(builtin_scenarios()))
-            print("methods:   " + " ".join(METHODS))
+            print_list()
             return 0
         if command == "bench":
             return run_bench_cli(args)

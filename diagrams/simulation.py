@@ -195,12 +195,38 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True,
         from diagrams.replay import add_replay
         visualizer = add_replay(builder, station, scenario, meshcat)
     sim = assemble(builder, station, scenario, controller, visualizer)
+    refuse_overlapping_start(sim)
     if hasattr(controller, "check_backend"):
         try:
             controller.check_backend(sim.diagram, station.scene_graph)
         except ValueError as e:
             raise ScenarioError(str(e)) from None
     return sim
+
+
+def refuse_overlapping_start(sim: "Simulation") -> None:
+    """A start with the arms' geometries overlapping (SceneGraph's signed distance below 0) is refused
+    before the run, naming the deepest pair: the plant would push the links apart with contact forces
+    no law commands. A start inside d that does not overlap runs (the laws are then asked not to come
+    closer)."""
+    station = sim.station
+    plant, inspector = station.plant, station.scene_graph.model_inspector()
+    sg_ctx = station.scene_graph.GetMyContextFromRoot(sim.simulator.get_context())
+    try:
+        pairs = station.scene_graph.get_query_output_port().Eval(sg_ctx).ComputeSignedDistancePairwiseClosestPoints(0.0)
+    except RuntimeError:
+        return  # FCL cannot answer at this pose (touching coplanar capsules): the run's monitor handles it
+    arm_of = {b: a.name for a in station.arms for b in a.body_indices}
+
+    def arm(gid):
+        return arm_of.get(plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).index())
+
+    overlapping = [p for p in pairs if p.distance < 0.0 and arm(p.id_A) and arm(p.id_B) and arm(p.id_A) != arm(p.id_B)]
+    if overlapping:
+        worst = min(overlapping, key=lambda p: p.distance)
+        raise ScenarioError(f"the arms overlap at the start: {inspector.GetName(worst.id_A)} and "
+                            f"{inspector.GetName(worst.id_B)} are {-worst.distance:.4f} m deep into each other "
+                            "(change q0_left or q0_right)")
 
 
 def assemble(builder, station: DualArmStation, scenario: Scenario, controller=None, visualizer=None) -> Simulation:

@@ -347,3 +347,32 @@ class TestScenarioFilesProperty(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestOverlappingStart(unittest.TestCase):
+    """A start with the arms overlapping is refused before the run, naming the pair; a start inside d
+    that does not overlap still runs."""
+
+    def test_overlapping_start_is_one_line_naming_the_pair(self):
+        text = (Path(__file__).resolve().parent.parent / "models" / "scenarios" / "crossing.yaml").read_text()
+        text = text.replace("q0_left: [-0.6739, -0.1032, 1.6818, -0.6883, -0.8204, 0.2519]",
+                            "q0_left: [-1.728, 1.315, 2.852, 0.279, -0.88, -0.551]")
+        text = text.replace("q0_right: [1.1868, 0.3537, -0.7778, -0.2406, 0.3718, 0.0684]",
+                            "q0_right: [2.092, 1.624, -1.479, -0.124, 0.2, 1.361]")
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "overlap.yaml"
+            path.write_text(text)
+            rc, out, err = main("run", "--scenario-file", str(path), "--method", "hold", "--duration", "0.1")
+        self.assertEqual(rc, 2, err)
+        self.assertEqual(len(err.strip().splitlines()), 1, err)
+        self.assertRegex(err, r"error: the arms overlap at the start: \S+ and \S+ are 0\.0\d+ m deep")
+
+    def test_a_start_inside_d_that_does_not_overlap_runs(self):
+        text = (Path(__file__).resolve().parent.parent / "models" / "scenarios" / "crossing.yaml").read_text()
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "inside.yaml"
+            path.write_text(text.replace("safety_distance: 0.1", "safety_distance: 0.3"))  # start 0.27 m apart
+            rc, out, err = main("run", "--scenario-file", str(path), "--method", "hold", "--duration", "0.05",
+                                "--format", "json")
+        self.assertEqual(rc, 0, err)
+        self.assertLess(json.loads(out)["start_distance_m"], 0.3)

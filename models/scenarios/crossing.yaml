@@ -1,3 +1,4 @@
+# The arms must pass each other: the end-effectors swap depths side by side (d = 0.1 m).
 # The end-effectors swap depths side by side, 0.08 m apart in y (less than two capsule radii): the
 # left one goes from near (x = 0.35) to far (x = 0.75), the right one from far to near, both at
 # z = -0.2. Both goal configurations hold together with margin (0.25 m apart at the IK goal
