@@ -3,6 +3,7 @@ are checked before anything runs, and a property test draws scenario files from 
 and corrupted values, corrupted YAML) and runs `run_sim.main()` in-process: exit 0 or 2, and on 2
 one line on stderr."""
 
+import pytest
 import dataclasses
 import json
 import math
@@ -153,6 +154,7 @@ class TestRefusedSettings(unittest.TestCase):
                                 "--duration", "0.02", "--format", "json")
             self.assertEqual(rc, 0, err)
 
+    @pytest.mark.slow
     def test_an_infinite_gain_is_refused_before_the_run(self):
         """An infinite gain made the first command NaN (exit 1, "NaN in the actuation input port"); it is
         bad input. The two parameters where .inf has a meaning still take it."""
@@ -327,6 +329,7 @@ SCENARIO_TEXT = st.one_of(
 class TestScenarioFilesProperty(unittest.TestCase):
     @settings(max_examples=150, deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow])
+    @pytest.mark.slow
     @given(SCENARIO_TEXT)
     def test_exit_0_or_a_one_line_error(self, text):
         with tempfile.TemporaryDirectory() as d:

@@ -1,6 +1,7 @@
 """The benchmark: generated tasks really are what their family claims; a short run's JSON shape;
 worker count does not change results."""
 
+import pytest
 import json
 import subprocess
 import sys
@@ -79,6 +80,7 @@ class TestSettings(unittest.TestCase):
 
 
 class TestBenchRun(unittest.TestCase):
+    @pytest.mark.slow
     def test_short_run_json_shape_and_worker_independence(self):
         out = {}
         with tempfile.TemporaryDirectory() as d:
@@ -128,6 +130,7 @@ class TestDaskAndGrid(unittest.TestCase):
     ARGS = ["bench", "--n", "1", "--seed", "3", "--methods", "quintic", "vp_apf", "--duration", "1.0",
             "--workers", "2", "--grid", "vp_apf.zeta=3,12", "--grid", "vp_apf.p1=0.05,0.1"]
 
+    @pytest.mark.slow
     def test_dask_local_equals_the_pool_and_the_grid_is_complete(self):
         with tempfile.TemporaryDirectory() as d:
             out = {}
@@ -156,6 +159,7 @@ class TestDaskAndGrid(unittest.TestCase):
         self.assertNotEqual(vp[(0, "free")], vp[(2, "free")])
         self.assertIsNotNone(data["max_worker_rss_mib"])
 
+    @pytest.mark.slow
     def test_dask_resumes_the_pools_tasks_file(self):
         """One tasks file whatever runs the tasks: the pool's n = 1 file, resumed to n = 2 on Dask,
         gives the table of a pool run with n = 2 (a grid of 2, so lines carry their combination)."""
@@ -171,6 +175,7 @@ class TestDaskAndGrid(unittest.TestCase):
             self.assertIn("resumed: 6 tasks", r.stdout)  # 3 families × 2 combinations
             self.assertEqual(strip(json.loads(part.read_text())), strip(json.loads(full.read_text())))
 
+    @pytest.mark.slow
     def test_bad_grid_and_dask_are_one_line_errors_before_anything_runs(self):
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "b.json"
@@ -234,6 +239,7 @@ class TestBenchLosesNothing(unittest.TestCase):
         self.assertLess(done, 9)
         return done
 
+    @pytest.mark.slow
     def test_interrupt_and_resume(self):
         import signal
         with tempfile.TemporaryDirectory() as d:

@@ -1,5 +1,6 @@
 """Section 3.1's segment distance against dense sampling and against SceneGraph's capsule distance."""
 
+import pytest
 import unittest
 
 import numpy as np
@@ -25,6 +26,7 @@ def brute_force(A, B, C, D, n=201):
 
 
 class TestSegmentDistance(unittest.TestCase):
+    @pytest.mark.slow
     @settings(max_examples=1000, deadline=None, derandomize=True)
     @given(point, point, point, point)
     def test_against_dense_sampling(self, A, B, C, D):
@@ -102,6 +104,7 @@ class TestAgainstSceneGraph(unittest.TestCase):
         cls.plant_ctx = plant.GetMyMutableContextFromRoot(cls.ctx)
         cls.sg_ctx = sg.GetMyContextFromRoot(cls.ctx)
 
+    @pytest.mark.slow
     @settings(max_examples=2000, deadline=None, derandomize=True)
     @given(point, point, st.tuples(coord, coord, coord, coord), st.tuples(coord, coord, coord, coord))
     def test_matches_scene_graph(self, p0, p1, q0, q1):

@@ -1,5 +1,6 @@
 """The QP peer: Drake's DifferentialInverseKinematicsSystem in the same station and scenarios."""
 
+import pytest
 import unittest
 
 from diagrams.scenario import load_scenario
@@ -7,6 +8,7 @@ from diagrams.simulation import build_simulation
 
 
 class TestDiffIkQp(unittest.TestCase):
+    @pytest.mark.slow
     def test_keeps_clearance_on_crossing(self):
         sc = load_scenario("crossing")
         sc.method = "diffik_qp"

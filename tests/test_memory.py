@@ -1,6 +1,7 @@
 """Bounded memory: ≥ 30 simulations built and run in one process keep (almost) nothing per build once
 each is closed (`Simulation.close`, which works around pydrake's immortal Python systems), every method."""
 
+import pytest
 import gc
 import os
 import unittest
@@ -21,6 +22,7 @@ def live(type_name: str) -> int:
 
 @unittest.skipUnless(os.path.exists("/proc/self/statm"), "RSS is read from /proc (Linux)")
 class TestBoundedMemory(unittest.TestCase):
+    @pytest.mark.slow
     def test_thirty_builds_keep_no_diagram_and_little_memory(self):
         rss, plants = [], []
         for _ in range(ROUNDS):

@@ -1,11 +1,13 @@
 """The perf command's output shape (speed is measured and reported, never asserted)."""
 
+import pytest
 import unittest
 
 from diagrams import perf
 
 
 class TestPerf(unittest.TestCase):
+    @pytest.mark.slow
     def test_result_has_every_method_and_target(self):
         r = perf.run_perf(repeat=1, progress=False)
         self.assertEqual(set(r["methods"]), set(perf.RUNS))
@@ -26,6 +28,7 @@ class TestPerf(unittest.TestCase):
         self.assertEqual(r["split"]["hold_wall_max_over_min"], 1.0)
         self.assertGreater(r["split"]["wall_vp_apf_over_hold"], 0.0)
 
+    @pytest.mark.slow
     def test_floor_instrument_follows_vp_apfs_motion(self):
         # The floor replays vp_apf's desired state: the same motion, hence the same distances.
         rec = perf._record_vp_apf("paper")

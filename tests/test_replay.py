@@ -1,6 +1,7 @@
 """The replay: arm colours, goal markers, the closest pair coloured by clearance (against SceneGraph),
 one replay per method from `compare --record`, and the recorded HTML in headless Chromium."""
 
+import pytest
 import tempfile
 import unittest
 from pathlib import Path
@@ -76,6 +77,7 @@ class TestReplayScene(unittest.TestCase):
 
 
 class TestCompareRecord(unittest.TestCase):
+    @pytest.mark.slow
     def test_one_replay_per_method(self):
         with tempfile.TemporaryDirectory() as d:
             rc, out, err = _main("compare", "paper", "--duration", "0.1", "--plots", str(Path(d) / "plots"),
@@ -154,6 +156,7 @@ class TestToolsRefuseBadInput(unittest.TestCase):
         self._one_line(main, ["paper", "--restarts", "0"], "--restarts must be at least 1")
         self._one_line(main, ["--scenario-file", "/nonexistent/mine.yaml"], "does not exist")
 
+    @pytest.mark.slow
     def test_feasibility_of_a_scenario_file(self):
         # A file of one's own, as run_sim.py's --scenario-file: its goals are the ones checked.
         import contextlib

@@ -1,5 +1,6 @@
 """run_sim.py: listing, JSON metrics, and one-line errors with exit code 2 on bad input."""
 
+import pytest
 import json
 import subprocess
 import sys
@@ -43,6 +44,7 @@ class TestCli(unittest.TestCase):
         self.assertGreater(m["goal_error_m"]["left"], 0.5)
         self.assertEqual(m["iterations"], 100)
 
+    @pytest.mark.slow
     def test_a_run_prints_a_summary_and_json_on_request(self):
         r = cli("crossing", "--method", "vp_apf", "--duration", "3")
         self.assertEqual(r.returncode, 0, r.stderr)
@@ -57,6 +59,7 @@ class TestCli(unittest.TestCase):
         self.assertEqual(m["method"], "hold")
         self.assertIsNone(m["backend"])
 
+    @pytest.mark.slow
     def test_same_scenario_and_seed_give_the_same_json(self):
         """Determinism: two runs in one process, timings aside (the bench's worker and resume tests
         cover processes)."""
@@ -103,6 +106,7 @@ class TestCli(unittest.TestCase):
                  pid_step_bound_s={"left": 0.0039, "right": 0.00066})
         self.assertRegex(run_sim.summary(m), r"joint PIDs +UNSTABLE, the right arm's from 1\.27 s: .* 0\.66 ms step")
 
+    @pytest.mark.slow
     def test_bad_input_is_one_line_and_exit_2(self):
         import tempfile
         cases = {
@@ -182,6 +186,7 @@ class TestSubcommands(unittest.TestCase):
 
 
 class TestMeshcat(unittest.TestCase):
+    @pytest.mark.slow
     def test_record_writes_a_self_contained_replay_from_localhost(self):
         import tempfile
         with tempfile.TemporaryDirectory() as d:

@@ -1,6 +1,7 @@
 """Every built-in scenario with every method: a short smoke run, then the issue's acceptance checks on
 full runs (these are what the README's comparison tables report)."""
 
+import pytest
 import unittest
 
 import numpy as np
@@ -19,6 +20,7 @@ def run(name, method, **overrides):
 
 
 class TestScenarios(unittest.TestCase):
+    @pytest.mark.slow
     def test_every_scenario_file_loads_and_runs_briefly(self):
         self.assertIn("paper", builtin_scenarios())
         self.assertIn("crossing", builtin_scenarios())
@@ -34,10 +36,12 @@ class TestScenarios(unittest.TestCase):
         self.assertTrue(m["safety_violated"])
         self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
 
+    @pytest.mark.slow
     def test_crossing_quintic_collides(self):
         _, m = run("crossing", "quintic")
         self.assertTrue(m["collided"])
 
+    @pytest.mark.slow
     def test_vp_apf_is_safe_on_both_and_reaches_on_crossing(self):
         for name in ("paper", "crossing"):
             with self.subTest(name):
@@ -68,6 +72,7 @@ class TestScenarios(unittest.TestCase):
             traj.append(sim.logs()["state"].data()[:12])
         self.assertLess(np.abs(traj[0] - traj[1]).max(), 1e-9)
 
+    @pytest.mark.slow
     def test_desired_state_respects_joint_limits(self):
         # Our laws clip to the limits exactly; Drake's QP holds its velocity bound as a constraint of an
         # OSQP solve, met to the solver's tolerance (3.6e-4 rad/s over a 2 rad/s bound seen on `paper`).
@@ -106,6 +111,7 @@ class TestStartInsideTheSafetyDistance(unittest.TestCase):
     """From a start 1 cm inside d, every avoiding law moves the arms apart and never closer than they
     started (1 mm tolerance)."""
 
+    @pytest.mark.slow
     def test_avoiding_laws_never_come_closer(self):
         import logging
         logging.getLogger("drake").setLevel(logging.ERROR)  # the QP peer's per-step "QP failed" warnings

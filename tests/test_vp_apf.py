@@ -1,6 +1,7 @@
 """VpApfController at the systems level: ports, hand-computed Eq 18–20, finiteness, reproducibility,
 SceneGraph closest points against the paper's segment distance, another D-H table."""
 
+import pytest
 import tempfile
 import unittest
 from pathlib import Path
@@ -318,6 +319,7 @@ class TestClosedLoop(unittest.TestCase):
         np.testing.assert_array_equal(traj[1][0], traj[1][1])
         self.assertGreater(np.abs(traj[1][0] - traj[2][0]).max(), 1e-6)
 
+    @pytest.mark.slow
     def test_a_pair_of_arms_from_another_dh_table(self):
         with tempfile.TemporaryDirectory() as d:
             spec = DualArmSpec(arm=paper_arm(d2=0.25, d4=0.35, d6=0.22, tool=0.12, capsule_radius=0.04),

@@ -1,6 +1,7 @@
 """vp_apf_plus at the systems level, one test per component: circulation senses, null-space repulsion,
 the watchdog and yield, the switches, conflicting goals, determinism."""
 
+import pytest
 import unittest
 
 import numpy as np
@@ -140,6 +141,7 @@ class TestJointLimits(unittest.TestCase):
 
 
 class TestWatchdog(unittest.TestCase):
+    @pytest.mark.slow
     def test_fires_in_a_constructed_deadlock_and_releases(self):
         # Goals swapped head-on and no plan, posture or circulation: VP-APF's attraction pushes the
         # arms straight at each other. The watchdog must fire, make one arm yield, and end the yield.
@@ -196,6 +198,7 @@ class TestWatchdog(unittest.TestCase):
 
 
 class TestSwitches(unittest.TestCase):
+    @pytest.mark.slow
     def test_each_switch_changes_the_run(self):
         def desired(**params):
             sim = build_simulation(crossing(duration=1.5, **params))
@@ -210,6 +213,7 @@ class TestSwitches(unittest.TestCase):
 
 
 class TestRuns(unittest.TestCase):
+    @pytest.mark.slow
     def test_crossing_reaches_both_and_paper_keeps_d(self):
         m = build_simulation(crossing()).run()
         self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
