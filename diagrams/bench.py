@@ -26,7 +26,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from diagrams.scenario import Scenario
+import yaml
+
+from diagrams.scenario import Scenario, overlay
 
 FAMILIES = ("free", "crossing", "conflicting")
 BENCH_METHODS = ("quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
@@ -46,7 +48,7 @@ class _Sampler:
         self.base = base
         self.f = GoalFeasibility(base)
         self.plant, self.arms = self.f.plant, self.f.arms
-        self.ctx = self.f._plant_ctx
+        self.ctx = self.f.plant_context
         self.radius = _capsule_radius(self.f)
 
     def ee(self, q):
@@ -176,7 +178,9 @@ PARAMETER_BLOCKS = ("vp_apf", "vp_apf_plus", "t_apf", "diffik_qp")
 
 def parse_settings(items) -> tuple:
     """`BLOCK.FIELD=VALUE` strings (e.g. `vp_apf_plus.plan=false`) as ((block, field, value), ...), each
-    value of its field's type; raises ValueError naming a block, field or value that does not exist."""
+    value read as the YAML `BLOCK: {FIELD: VALUE}` over the defaults (`scenario.overlay`, the
+    scenario files' own parser) and validated; raises ValueError naming a block, field or value that
+    does not exist."""
     import dataclasses
     out = []
     for item in items or ():
@@ -188,36 +192,23 @@ def parse_settings(items) -> tuple:
             raise ValueError(f"--set {item!r}: {key} is already set")
         if block not in PARAMETER_BLOCKS:
             raise ValueError(f"--set {item!r}: no parameter block {block!r} (one of {', '.join(PARAMETER_BLOCKS)})")
-        params = getattr(Scenario(), block)
-        names = [f.name for f in dataclasses.fields(params)]
-        if name not in names:
+        if name not in [f.name for f in dataclasses.fields(getattr(Scenario(), block))]:
             raise ValueError(f"--set {item!r}: {block} has no field {name!r}")
-        current = getattr(params, name)
         try:
-            if isinstance(current, bool):
-                if text.lower() not in ("true", "false"):
-                    raise ValueError
-                value = text.lower() == "true"
-            elif isinstance(current, float):
-                value = float(text)
-            else:
-                value = type(current)(text)
-        except ValueError:
-            kind = {bool: "true or false", float: "a number", int: "an integer"}.get(type(current), "a string")
-            raise ValueError(f"--set {item!r}: {text!r} is not {kind}") from None
-        setattr(params, name, value)
-        try:
+            params = getattr(overlay(Scenario(), f"{block}:\n  {name}: {text}\n"), block)
             params.validate(prefix=block)
         except ValueError as e:
             raise ValueError(f"--set {item!r}: {e}") from None
-        out.append((block, name, value))
+        out.append((block, name, getattr(params, name)))
     return tuple(out)
 
 
 def apply_settings(scenario: Scenario, settings) -> Scenario:
+    """`scenario` with the parsed `settings` on top, as a YAML overlay (`scenario.overlay`)."""
+    blocks = {}
     for block, name, value in settings:
-        setattr(getattr(scenario, block), name, value)
-    return scenario
+        blocks.setdefault(block, {})[name] = value
+    return overlay(scenario, yaml.safe_dump(blocks)) if blocks else scenario
 
 
 def _error_text(e: BaseException) -> str:

@@ -27,21 +27,21 @@ class GoalFeasibility:
     def __init__(self, scenario: Scenario):
         self.plant, self.scene_graph, self.diagram, self.arms = make_plant(scenario)
         self._root = self.diagram.CreateDefaultContext()
-        self._plant_ctx = self.plant.GetMyMutableContextFromRoot(self._root)
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self._root)  # the one this object's IK and distances use
         self._sg_ctx = self.scene_graph.GetMyContextFromRoot(self._root)
         self._lower = np.concatenate([a.q_lower for a in self.arms])
         self._upper = np.concatenate([a.q_upper for a in self.arms])
 
     def distance(self, q) -> float:
         """Minimum signed distance between the arms at plant positions q."""
-        self.plant.SetPositions(self._plant_ctx, q)
+        self.plant.SetPositions(self.plant_context, q)
         query = self.scene_graph.get_query_output_port().Eval(self._sg_ctx)
         return min(p.distance for p in query.ComputeSignedDistancePairwiseClosestPoints(np.inf))
 
     def solve(self, goals, clearance: float | None, q_seed, tol: float = 1e-4):
         """Plant positions with both end-effectors within tol of their goals and (if given) the arms at
         least `clearance` apart, from one seed; None when the solver fails."""
-        ik = InverseKinematics(self.plant, self._plant_ctx)
+        ik = InverseKinematics(self.plant, self.plant_context)
         for arm, goal in zip(self.arms, goals):
             g = np.asarray(goal, dtype=float)
             ik.AddPositionConstraint(arm.ee_frame, np.zeros(3), self.plant.world_frame(), g - tol, g + tol)
@@ -75,10 +75,10 @@ class GoalFeasibility:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("scenario", nargs="?", default="paper")
+    p.add_argument("scenario", nargs="?", default="paper", help="built-in scenario name (default: paper)")
     p.add_argument("--scenario-file", type=Path, help="a scenario YAML file of your own instead (as run_sim.py's)")
-    p.add_argument("--restarts", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--restarts", type=int, default=20, help="IK seeds tried at each clearance bound (default: 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the IK seeds (default: 0)")
     args = p.parse_args(argv)
     if args.restarts < 1 or args.seed < 0:
         print(f"error: --restarts must be at least 1 and --seed non-negative, got {args.restarts} and {args.seed}",
@@ -91,7 +91,11 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     name = str(args.scenario_file) if args.scenario_file else args.scenario
-    bound, d, q = f.best_clearance([sc.goal_left, sc.goal_right], np.random.default_rng(args.seed), args.restarts)
+    try:
+        bound, d, q = f.best_clearance([sc.goal_left, sc.goal_right], np.random.default_rng(args.seed), args.restarts)
+    except RuntimeError as e:  # SNOPT or SceneGraph's distance query gave up (e.g. goals that coincide)
+        print(f"error: {name}: the search failed: {str(e).strip().splitlines()[-1].strip()}", file=sys.stderr)
+        return 1
     if bound is None:
         print(f"{name}: no configuration reaches both goals")
         return 1

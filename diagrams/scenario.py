@@ -154,20 +154,31 @@ def load_scenario(name=None, path=None) -> Scenario:
         raise ScenarioError(f"scenario file {path.name} holds no settings (it is empty; the keys are those of "
                             "models/scenarios/paper.yaml)")
     try:
-        try:
-            data = yaml.load(text, Loader=_OnceLoader)  # PyYAML, which Drake parses with; Drake's yaml_load fails on a non-string key
-        except yaml.YAMLError as e:
-            raise ValueError(_yaml_error(e)) from None
-        if not isinstance(data, dict):
-            raise ValueError(f"it holds {_shown(data)}, not keys with values (such as `method: vp_apf`)")
-        _check_shapes(data, Scenario)
-        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
-    except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
-        raise ScenarioError(f"bad scenario file {path.name}: {_first_line(e)}") from None
+        scenario = overlay(Scenario(), text)
+    except ValueError as e:
+        raise ScenarioError(f"bad scenario file {path.name}: {e}") from None
     if scenario.robot.strip() and "://" not in scenario.robot and not Path(scenario.robot).expanduser().is_absolute():
         scenario.robot = str(path.parent.absolute() / scenario.robot)  # a file's paths are relative to the file
     validate(scenario)
     return scenario
+
+
+def overlay(base: Scenario, text: str) -> Scenario:
+    """`base` with the YAML `text` (any subset of the Scenario's keys) on top: Drake's
+    `yaml_load_typed(defaults=base)`, after the checks that give its refusals one message form
+    (`_check_shapes`; a key given twice, `_OnceLoader`). The one parser of scenario files, `--set`
+    and `--grid`. Raises ValueError with a one-line message; `base` is not changed."""
+    try:
+        data = yaml.load(text, Loader=_OnceLoader)  # PyYAML, which Drake parses with; Drake's yaml_load fails on a non-string key
+    except yaml.YAMLError as e:
+        raise ValueError(_yaml_error(e)) from None
+    if not isinstance(data, dict):
+        raise ValueError(f"it holds {_shown(data)}, not keys with values (such as `method: vp_apf`)")
+    _check_shapes(data, Scenario)
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=base)
+    except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
+        raise ValueError(_first_line(e)) from None
 
 
 def _is_number(x, convert=float) -> bool:

@@ -143,6 +143,52 @@ class ApfLawBase(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
         self.DeclareStateOutputPort("state", self._state_index)
 
+    # -- read-only views (tests, tools): what the law was built with --------------------------------
+    @property
+    def geometry_rows(self) -> dict:
+        """{proximity geometry id of an arm: its row in the law's tables} (rows 0 and 1 are the two
+        end-effectors)."""
+        return dict(self._row)
+
+    @property
+    def joint_masks(self) -> np.ndarray:
+        """(rows, nv): which joints move each row's geometry (Drake's Jacobians, when built)."""
+        return self._mask.copy()
+
+    @property
+    def row_is_left(self) -> list:
+        """For each row, whether its geometry is on the left arm."""
+        return list(self._is_left)
+
+    @property
+    def arm_of_v(self) -> np.ndarray:
+        """For each entry of v, the arm that it drives (0 left, 1 right, −1 neither)."""
+        return self._arm_of_v.copy()
+
+    @property
+    def has_foreign_geometry(self) -> bool:
+        """Whether the robot has proximity geometry on neither arm (a torso, a table): no obstacle to
+        the law."""
+        return self._foreign
+
+    @property
+    def serial_chains(self):
+        """The compiled path's `SerialChains` (None where the law runs on the SceneGraph path)."""
+        return self._chains
+
+    def split_state(self, x) -> dict:
+        """{output name: its part (a view) of a vector laid out as the law's state}."""
+        return {name: x[part] for name, part in self._parts.items()}
+
+    def state_parts(self, context) -> dict:
+        """{output name: a copy of its part of the law's state} in the law's own `context`."""
+        x = context.get_discrete_state(self._state_index).get_value()
+        return {name: part.copy() for name, part in self.split_state(x).items()}
+
+    def mutable_state_part(self, context, name: str) -> np.ndarray:
+        """A writable view of one part of the law's state in `context` (to pose a test's situation)."""
+        return self.split_state(context.get_mutable_discrete_state(self._state_index).get_mutable_value())[name]
+
     # -- geometry tables and backend, built once ---------------------------------------------------
     def _bind_geometry(self, inspector) -> None:
         """Map every proximity geometry of the arms to its arm and joint mask, and choose the backend.
@@ -263,11 +309,11 @@ class ApfLawBase(LeafSystem):
         if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command
             self._kernels.update(state, *inputs, x, floats, ints, step)
         else:
-            geometry = self._geometry(context, state[:self._nq], x)
+            geometry = self.step_geometry(context, state[:self._nq], x)
             self._kernels.step(state, *inputs, *geometry, x, floats, ints, step)
         x[self._update_time] = (time.perf_counter() - t0) * 1e6
 
-    def _geometry(self, context, q, x):
+    def step_geometry(self, context, q, x):
         """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring), on the
         SceneGraph path. Where SceneGraph's query throws (touching capsules in one plane, Drake issue
         18704), the step's geometry is Section 3.1's (the compiled chains) and `distance_fallback`
@@ -301,7 +347,7 @@ class ApfLawBase(LeafSystem):
                 continue  # geometry on neither arm (a torso, a table): each arm is the other's obstacle
             n = pair.nhat_BA_W
             if math.isnan(n.sum()):  # touching shapes: SceneGraph's normal is NaN
-                n = self._touching_normal(query, pair)
+                n = self.touching_normal(query, pair)
             if is_left[ra]:  # A on the left arm: n̂ (from B to A) already points to the left
                 gid, p, r_l, r_r = pair.id_A, pair.p_ACa, ra, rb
             else:
@@ -319,7 +365,7 @@ class ApfLawBase(LeafSystem):
         p_r = p_l - dist[:, None] * n_l  # p_left = p_right + distance · n̂
         return (p_E, J_E, dist, n_l, p_l, p_r, np.array(row_l, dtype=np.int64), np.array(row_r, dtype=np.int64))
 
-    def _touching_normal(self, query, pair) -> np.ndarray:
+    def touching_normal(self, query, pair) -> np.ndarray:
         """Touching shapes give a NaN normal: use the line between the geometries' origins (B to A)."""
         n = query.GetPoseInWorld(pair.id_A).translation() - query.GetPoseInWorld(pair.id_B).translation()
         nn = np.linalg.norm(n)
@@ -336,5 +382,4 @@ def add_law_outputs(builder, law) -> dict:
 
 def law_state(law, context) -> dict:
     """{output name: a copy of its part of `law`'s state} in the law's own `context`."""
-    x = context.get_discrete_state(law._state_index).get_value()
-    return {name: x[part].copy() for name, part in law._parts.items()}
+    return law.state_parts(context)

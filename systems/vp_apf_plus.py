@@ -279,6 +279,10 @@ class VpApfPlusController(VpApfController):
     def _initial_inputs(self) -> tuple:
         return (self._direct_plan(self._q0, self._goals).table,)
 
+    def plan(self, context) -> Plan:
+        """The plan the law follows in its own `context`."""
+        return context.get_abstract_state(self._plan_index).get_value()
+
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
         kind of the last plan and the plans' wall time (s)."""

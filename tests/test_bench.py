@@ -180,9 +180,9 @@ class TestDaskAndGrid(unittest.TestCase):
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "b.json"
             for extra, needle in ((["--grid", "vp_apf.nosuch=1,2"], "vp_apf has no field 'nosuch'"),
-                                  (["--grid", "vp_apf.zeta=3,x"], "'x' is not a number"),
-                                  (["--set", "vp_apf_plus.ik_iterations=2.5"], "'2.5' is not an integer"),
-                                  (["--set", "vp_apf_plus.plan=maybe"], "'maybe' is not true or false"),
+                                  (["--grid", "vp_apf.zeta=3,x"], "vp_apf.zeta must be a number, got 'x'"),
+                                  (["--set", "vp_apf_plus.ik_iterations=2.5"], "ik_iterations must be an integer, got 2.5"),
+                                  (["--set", "vp_apf_plus.plan=maybe"], "plan must be true or false, got 'maybe'"),
                                   (["--grid", "vp_apf.zeta=3,-1"], "zeta"),
                                   (["--grid", "nosuch.zeta=1"], "no parameter block 'nosuch'"),
                                   (["--grid", "vp_apf.zeta"], "expected BLOCK.FIELD=V1,V2"),

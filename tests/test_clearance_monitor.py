@@ -102,13 +102,13 @@ class TestRunsSurviveTheQuery(unittest.TestCase):
         sim = build_simulation(sc)
         law = sim.controller
         ctx = law.GetMyContextFromRoot(sim.simulator.get_context())
-        q = law.get_input_port(0).Eval(ctx)[:law._nq]
-        x = ctx.get_discrete_state(law._state_index).CopyToVector()  # the law's state, a copy
-        fallback = law._parts["telemetry"].start + TELEMETRY.index("distance_fallback")
-        drake = law._geometry(ctx, q, x)
+        q = law.GetInputPort("estimated_state").Eval(ctx)[:sim.station.plant.num_positions()]
+        x = ctx.get_discrete_state(0).CopyToVector()  # the law's state, a copy
+        fallback = law.split_state(np.arange(len(x)))["telemetry"][TELEMETRY.index("distance_fallback")]
+        drake = law.step_geometry(ctx, q, x)
         self.assertEqual(x[fallback], 0.0)
         with mock.patch.object(law, "_geometry_scene_graph", side_effect=RuntimeError("FCL: origin outside")):
-            stand_in = law._geometry(ctx, q, x)
+            stand_in = law.step_geometry(ctx, q, x)
         self.assertEqual(x[fallback], 1.0)
         np.testing.assert_allclose(stand_in[0], drake[0], atol=1e-9)  # p_E
         np.testing.assert_allclose(stand_in[1], drake[1], atol=1e-9)  # J_E

@@ -1,4 +1,5 @@
-"""The perf command's output shape (speed is measured and reported, never asserted)."""
+"""The perf command: its statistics and verdicts follow its own numbers (speed is measured and reported,
+never asserted)."""
 
 import pytest
 import unittest
@@ -8,25 +9,27 @@ from diagrams import perf
 
 class TestPerf(unittest.TestCase):
     @pytest.mark.slow
-    def test_result_has_every_method_and_target(self):
-        r = perf.run_perf(repeat=1, progress=False)
+    def test_result_has_every_method_and_its_verdicts_follow_the_numbers(self):
+        r = perf.run_perf(repeat=2, progress=False)
         self.assertEqual(set(r["methods"]), set(perf.RUNS))
         self.assertEqual(set(r["targets"]), {f"{m}_step_{s}_us" for m in ("vp_apf", "t_apf", "vp_apf_plus")
                                              for s in ("median", "p99")}
                          | {"wall_vp_apf_over_replay", "step_vp_apf_over_diffik_qp", "step_vp_apf_plus_over_vp_apf"})
-        for t in r["targets"].values():
-            self.assertGreater(t["value"], 0.0)
-            self.assertIsInstance(t["met"], bool)
-            self.assertEqual(t["best_runs_value"], t["value"])  # one repeat: the best is the median
-        self.assertIn("| vp_apf |", perf.markdown(r))
-        # The replay baseline follows vp_apf's own motion: the plant's share of the closed loop.
-        self.assertEqual(set(r["split"]), {"wall_replay_over_hold", "wall_vp_apf_over_hold",
-                                           "law_cost_per_update_us", "motion_cost_per_update_us",
-                                           "floor_step_median_us", "wall_floor_over_replay",
-                                           "hold_wall_max_over_min"})
-        self.assertGreater(r["split"]["wall_floor_over_replay"], 0.0)
-        self.assertEqual(r["split"]["hold_wall_max_over_min"], 1.0)
-        self.assertGreater(r["split"]["wall_vp_apf_over_hold"], 0.0)
+        for name, m in r["methods"].items():
+            for stat in filter(None, (m["wall_time_s"], m["step_median_us"], m["step_p99_us"])):
+                self.assertEqual(len(stat["runs"]), 2, name)
+                self.assertLessEqual(stat["min"], stat["median"])
+                self.assertLessEqual(stat["median"], stat["max"])
+        for name, t in r["targets"].items():
+            self.assertEqual(t["met"], t["value"] <= float(t["target"].split()[1]), name)
+            if name.endswith("_us"):  # a step time: the best repeat is never slower than the median
+                self.assertLessEqual(t["best_runs_value"], t["value"], name)
+        vp = r["methods"]["vp_apf"]
+        self.assertEqual(r["targets"]["vp_apf_step_median_us"]["value"], vp["step_median_us"]["median"])
+        self.assertAlmostEqual(r["targets"]["wall_vp_apf_over_replay"]["value"],
+                               vp["wall_time_s"]["median"] / r["methods"][perf.REPLAY]["wall_time_s"]["median"],
+                               delta=1e-3)
+        self.assertIn(f"| vp_apf | {vp['wall_time_s']['median']:.3f}", perf.markdown(r))
 
     @pytest.mark.slow
     def test_floor_instrument_follows_vp_apfs_motion(self):

@@ -26,10 +26,11 @@ class TestQuintic(unittest.TestCase):
         self.assertLess(np.abs(out[T - dt][3:]).max(), 30 * (dt / T) ** 2 * np.abs(qf).max() / T * 1.01)
 
     def test_update_time_is_state(self):
-        # The update's own wall time is a second discrete state (its output port), not a list on the system.
+        # The update's own wall time is a discrete state (its output port) of each context: an update in
+        # one context leaves another context of the same system untouched (nothing kept on the system).
         sys_ = QuinticTrajectory(np.zeros(3), np.ones(3), 1.0, 0.005)
-        ctx = sys_.CreateDefaultContext()
+        ctx, other = sys_.CreateDefaultContext(), sys_.CreateDefaultContext()
         self.assertEqual(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
         ctx.SetDiscreteState(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
         self.assertGreater(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
-        self.assertFalse(hasattr(sys_, "step_times_us"))
+        self.assertEqual(sys_.GetOutputPort("update_time_us").Eval(other)[0], 0.0)

@@ -196,7 +196,8 @@ class TestMeshcat(unittest.TestCase):
             html = out.read_text()
         self.assertIn("meshcat", html.lower())
         self.assertGreater(len(html), 100_000)
-        self.assertEqual(r.stderr.strip(), "")  # not Drake's "Meshcat listening for connections at ..."
+        # Not Drake's "Meshcat listening for connections at ..." (a first run's compile notice aside).
+        self.assertEqual([l for l in r.stderr.splitlines() if l.strip() and not l.startswith("compiling the ")], [])
 
     def test_the_replay_server_listens_on_localhost_only(self):
         import socket

@@ -17,7 +17,7 @@ class TestSerialChains(unittest.TestCase):
     def setUpClass(cls):
         cls.sim = build_simulation(load_scenario("paper"))
         cls.law = cls.sim.controller
-        cls.chains = cls.law._chains
+        cls.chains = cls.law.serial_chains
 
     def test_kinematics_equal_the_plants(self):
         plant, arms = self.sim.station.plant, self.sim.station.arms
@@ -39,7 +39,7 @@ class TestSerialChains(unittest.TestCase):
         # exact distance by more than rounding).
         st = self.sim.station
         worst = check_against_scene_graph(self.chains, st.plant, st.scene_graph, self.sim.diagram, st.arms,
-                                          self.law._row, samples=20)
+                                          self.law.geometry_rows, samples=20)
         self.assertLess(worst, 1e-3)
 
     def test_a_wrong_chain_is_caught_by_the_construction_check(self):
@@ -50,7 +50,8 @@ class TestSerialChains(unittest.TestCase):
         inspector = st.scene_graph.model_inspector()
         element_of_body = {}  # not reached: the kinematics differ first
         with self.assertRaisesRegex(NotRepresentable, "does not reproduce the plant's kinematics"):
-            _check_against_plant(bad, st.plant, st.arms, self.law._mask, element_of_body, inspector, self.law._row)
+            _check_against_plant(bad, st.plant, st.arms, self.law.joint_masks, element_of_body, inspector,
+                                self.law.geometry_rows)
 
 
 class TestLawTables(unittest.TestCase):

@@ -36,7 +36,8 @@ def step_at(sim, q, goals=None):
     elif goals is not None:
         raise ValueError("this law has no goals port (build it with goals_input=True)")
     x = law.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
-    return x[law._parts["desired_state"]], x[law._parts["telemetry"]]
+    parts = law.split_state(x)
+    return parts["desired_state"], parts["telemetry"]
 
 
 class TestVpApfSystem(unittest.TestCase):
@@ -172,7 +173,7 @@ class TestVpApfSystem(unittest.TestCase):
         touching = SignedDistancePair(id_A=pair.id_A, id_B=pair.id_B, p_ACa=pair.p_ACa, p_BCb=pair.p_BCb,
                                       distance=0.0, nhat_BA_W=np.full(3, np.nan))
         self.assertTrue(np.all(np.isnan(touching.nhat_BA_W)))
-        n = law._touching_normal(query, touching)
+        n = law.touching_normal(query, touching)
         self.assertTrue(np.all(np.isfinite(n)))
         self.assertAlmostEqual(np.linalg.norm(n), 1.0, delta=1e-12)
 
@@ -245,17 +246,17 @@ class TestGeometryBinding(unittest.TestCase):
                 k = 0 if arm.name == "left" else 1
                 J_E = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, arm.ee_frame, np.zeros(3), W, W)
                 p_E = plant.CalcPointsPositions(ctx, arm.ee_frame, np.zeros(3), W)[:, 0]
-                for gid, row in law._row.items():
+                for gid, row in law.geometry_rows.items():
                     body = plant.GetBodyFromFrameId(sim.station.scene_graph.model_inspector().GetFrameId(gid))
                     if body.model_instance() != arm.instance:
                         continue
                     p_B = rng.uniform(-0.1, 0.1, 3)
                     p_W = plant.CalcPointsPositions(ctx, body.body_frame(), p_B, W)[:, 0]
-                    J = (J_E[3:] - _cross_matrix(p_W - p_E) @ J_E[:3]) * law._mask[row]
+                    J = (J_E[3:] - _cross_matrix(p_W - p_E) @ J_E[:3]) * law.joint_masks[row]
                     J_drake = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, body.body_frame(),
                                                                       p_B, W, W)
                     np.testing.assert_allclose(J, J_drake, atol=1e-12)
-                    self.assertEqual(law._is_left[row], k == 0)
+                    self.assertEqual(law.row_is_left[row], k == 0)
 
     def test_a_collision_body_beyond_the_end_effector_is_refused(self):
         from diagrams.scenario import ScenarioError
@@ -281,7 +282,7 @@ class TestOtherCollisionGeometry(unittest.TestCase):
             with_box = Scenario(robot=str(Path(d) / "dual_arm.dmd.yaml"), **base)
             sim = build_simulation(with_box)
             self.assertIsNotNone(sim.diagram.GetSubsystemByName("clearance_monitor")._arm_geometry)
-            self.assertTrue(sim.controller._foreign)
+            self.assertTrue(sim.controller.has_foreign_geometry)
             m = sim.run()
             tel = sim.logs()["telemetry"].data()
             plain = build_simulation(Scenario(**base))

@@ -94,7 +94,7 @@ class TestNullSpace(unittest.TestCase):
             plant.SetPositions(ctx, q)
             J_E = np.array([plant.CalcJacobianSpatialVelocity(ctx, _KV, a.ee_frame, np.zeros(3), W, W)
                             for a in sim.station.arms])
-            N = null_space_projector(J_E, law._arm_of_v)
+            N = null_space_projector(J_E, law.arm_of_v)
             link3 = plant.GetBodyByName("link3", sim.station.arms[0].instance).body_frame()
             J_m = plant.CalcJacobianTranslationalVelocity(ctx, _KV, link3, [0.1, 0.02, 0.0], W, W)
             v = rng.normal(size=3)
@@ -166,7 +166,7 @@ class TestWatchdog(unittest.TestCase):
         root = sim.simulator.get_mutable_context()
         ctx = law.GetMyMutableContextFromRoot(root)
         # Force a watchdog alarm with the arms close: the next supervisory update starts a yield.
-        mem = ctx.get_mutable_discrete_state(law._state_index).get_mutable_value()[law._memory]
+        mem = law.mutable_state_part(ctx, "plan_status")
         from systems.vp_apf_plus import FLAG
         mem[FLAG], mem[CLOSE] = 1.0, 1.0
         sim.simulator.AdvanceTo(0.15)
@@ -194,7 +194,7 @@ class TestWatchdog(unittest.TestCase):
         law.GetInputPort("goals").FixValue(ctx, moved.ravel())
         sim.simulator.AdvanceTo(0.36)
         self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 1)
-        np.testing.assert_array_equal(ctx.get_abstract_state(law._plan_index).get_value().goals, moved)
+        np.testing.assert_array_equal(law.plan(ctx).goals, moved)
 
 
 class TestSwitches(unittest.TestCase):
