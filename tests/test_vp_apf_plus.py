@@ -199,17 +199,29 @@ class TestWatchdog(unittest.TestCase):
 
 class TestSwitches(unittest.TestCase):
     @pytest.mark.slow
-    def test_each_switch_changes_the_run(self):
-        def desired(**params):
+    def test_each_switch_changes_the_run_in_its_direction(self):
+        def run(**params):
             sim = build_simulation(crossing(duration=1.5, **params))
-            sim.run()
-            return sim.logs()["desired"].data()
-        full = desired()
+            m = sim.run()
+            return m, sim.logs()["desired"].data()
+        full, full_desired = run()
+        self.assertTrue(full["reached"]["left"] and full["reached"]["right"])  # at 1.45 s, along a path
+        self.assertIn(full["plan"], ("straight", "arm_by_arm", "rrt"))
+        runs = {}
         for params in ({"plan": False}, {"goal_posture": False}, {"null_space": False}, {"circulation": 0.5},
-                       {"damper_rate": 0.0},
-                       {"watchdog": False, "plan": False, "goal_posture": False}):
+                       {"damper_rate": 0.0}, {"watchdog": False, "plan": False, "goal_posture": False}):
             with self.subTest(**params):
-                self.assertGreater(np.abs(desired(**params) - full).max(), 1e-3)
+                m, desired = run(**params)
+                runs[tuple(params)] = m
+                self.assertGreater(np.abs(desired - full_desired).max(), 1e-3)
+        # Without the plan the goal posture is pulled directly, without all three VP-APF's attraction
+        # alone: neither gets both arms round each other in the 1.5 s the planned law needs.
+        self.assertEqual(runs[("plan",)]["plan"], "posture")
+        self.assertEqual(runs[("watchdog", "plan", "goal_posture")]["plan"], "none")
+        for key in (("plan",), ("watchdog", "plan", "goal_posture")):
+            self.assertFalse(runs[key]["reached"]["left"] and runs[key]["reached"]["right"], key)
+        # The damper slows every closing pair: without it the arms come closer.
+        self.assertLess(runs[("damper_rate",)]["min_distance_m"], full["min_distance_m"])
 
 
 class TestRuns(unittest.TestCase):
