@@ -61,6 +61,27 @@ def add_replay(builder, station: DualArmStation, scenario, meshcat) -> MeshcatVi
         c = ARM_COLOURS[arm.name]
         meshcat.SetObject(f"/goals/{arm.name}", Sphere(GOAL_RADIUS), Rgba(c.r(), c.g(), c.b(), 0.6))
         meshcat.SetTransform(f"/goals/{arm.name}", RigidTransform(np.asarray(goal, dtype=float)))
-    # The robot's origin is between the shoulders, x forward: look from the front right, above.
-    frame_camera(meshcat, target=[0.35, 0.0, -0.15], eye=[1.3, -0.65, 0.5])
+    target, eye = camera_framing(station, scenario)
+    frame_camera(meshcat, target=target, eye=eye)
     return visualizer
+
+
+CAMERA_FOV_DEG = 75.0  # Meshcat's default perspective camera's vertical field of view
+VIEW_DIRECTION = np.array([1.0, -0.3, 0.4])  # from the front (+x), a little to the right and above
+
+
+def camera_framing(station: DualArmStation, scenario, margin: float = 1.25):
+    """(target, eye) of a camera that sees both arms at their start, both goals and the space between:
+    the sphere around them (every arm body's origin at q0, each arm's base, the goals, grown by
+    `margin`) fits in the field of view, looked at from the robot's front. Works for any robot."""
+    plant = station.plant
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, station.q0)
+    points = [np.asarray(g, dtype=float) for g in (scenario.goal_left, scenario.goal_right)]
+    for arm in station.arms:
+        points += [plant.EvalBodyPoseInWorld(ctx, plant.get_body(b)).translation() for b in arm.body_indices]
+    points = np.array(points)
+    center = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    radius = max(margin * np.linalg.norm(points - center, axis=1).max(), 0.1)
+    distance = radius / np.sin(np.radians(CAMERA_FOV_DEG) / 2)
+    return center, center + distance * VIEW_DIRECTION / np.linalg.norm(VIEW_DIRECTION)

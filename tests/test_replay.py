@@ -53,6 +53,28 @@ class TestReplayScene(unittest.TestCase):
             self.assertGreater(seen, 0, arm.name)
         self.assertFalse(np.allclose(ARM_COLOURS["left"].rgba, ARM_COLOURS["right"].rgba))
 
+    def test_camera_sees_both_arms_and_both_goals(self):
+        # Every arm body at the start, and the goals, inside the view cone with room to spare; for the
+        # stretched start of `paper` (arms 2.5 m from tip to tip) as for `crossing`'s.
+        from diagrams.replay import CAMERA_FOV_DEG, camera_framing
+        from diagrams.station import add_dual_arm_station
+        from pydrake.systems.framework import DiagramBuilder
+        for name in ("crossing", "paper"):
+            sc = load_scenario(name)
+            station = add_dual_arm_station(DiagramBuilder(), sc)
+            target, eye = camera_framing(station, sc)
+            plant = station.plant
+            ctx = plant.CreateDefaultContext()
+            plant.SetPositions(ctx, station.q0)
+            points = [np.asarray(g) for g in (sc.goal_left, sc.goal_right)]
+            points += [plant.EvalBodyPoseInWorld(ctx, plant.get_body(b)).translation()
+                       for arm in station.arms for b in arm.body_indices]
+            axis = (target - eye) / np.linalg.norm(target - eye)
+            for p in points:
+                ray = (p - eye) / np.linalg.norm(p - eye)
+                self.assertLess(np.degrees(np.arccos(np.clip(ray @ axis, -1, 1))), 0.8 * CAMERA_FOV_DEG / 2, name)
+            self.assertLess(np.linalg.norm(eye - target), 4.0, name)  # not farther than it needs
+
     def test_scene_has_goals_and_marker(self):
         for path in ("/goals/left", "/goals/right", PATH, *(f"{PATH}/{b}/bar/segment" for b in BANDS)):
             self.assertTrue(self.meshcat.HasPath(path), path)
