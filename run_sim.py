@@ -84,16 +84,17 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--record", type=Path, metavar="DIR", help="save one HTML replay per method into DIR")
 
     bench = sub.add_parser("bench", help="the randomized dual-arm safety benchmark",
-                           description="The randomized dual-arm safety benchmark (README: Benchmark).")
+                           description="The randomized dual-arm safety benchmark (docs/benchmark.md).")
     bench.add_argument("--n", type=int, default=20, help="tasks per family (default 20)")
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--seed", type=int, default=0, help="seed of the task sampler (default 0): the same seed, the same tasks")
     bench.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
-    bench.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS))
+    bench.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS),
+                       help="the methods run on every task (default: all of them)")
     bench.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     bench.add_argument("--set", action="append", metavar="BLOCK.FIELD=VALUE", default=[],
                        help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
     bench.add_argument("--json", type=Path, help="write the summary and every run's record here")
-    bench.add_argument("--plots", type=Path)
+    bench.add_argument("--plots", type=Path, help="write the benchmark's box plots (and the grid's) into this folder")
     bench.add_argument("--grid", action="append", metavar="BLOCK.FIELD=V1,V2,...", default=[],
                        help="sweep a law parameter: every combination of the --grid values runs on the same tasks "
                             "(repeatable, e.g. --grid vp_apf.zeta=3,6,12 --grid vp_apf.p1=0.05,0.1)")
@@ -105,7 +106,7 @@ def _parser() -> argparse.ArgumentParser:
 
     perf = sub.add_parser("perf", help="the speed benchmark", description="The per-step speed benchmark.")
     perf.add_argument("--repeat", type=int, default=5, help="timed runs of each method (default 5)")
-    perf.add_argument("--json", type=Path)
+    perf.add_argument("--json", type=Path, help="write the result (every repeat, the targets) to this file")
 
     sub.add_parser("list", help="list the built-in scenarios and methods", description="List the scenarios and methods.")
     return p
@@ -385,7 +386,7 @@ def run_perf_cli(args) -> int:
     return 0
 
 
-# One line on each method (README: Methods).
+# One line on each method (README: What it does).
 METHOD_LINES = {
     "hold": "the start state held: plant, PIDs and gravity alone (a run's cost floor)",
     "quintic": "the paper's collision-blind baseline: a quintic joint trajectory to an IK goal (Figures 6-7)",

@@ -74,8 +74,8 @@ def inspect_replay(html: Path, screenshot: Path | None = None, at: float | None 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m diagrams.browser", description=__doc__.split("\n\n")[0])
-    p.add_argument("html", type=Path)
-    p.add_argument("screenshot", type=Path)
+    p.add_argument("html", type=Path, help="a replay written by run_sim.py --record")
+    p.add_argument("screenshot", type=Path, help="the PNG to write")
     p.add_argument("--at", type=float, help="pause the animation at this time (s)")
     args = p.parse_args(argv)
     if not args.html.is_file():

@@ -298,7 +298,7 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     # Unsampled output ports: the plant's step is then a discrete update, as every other system's,
     # so a controller updating at the same instant reads the state of that instant (not the one the
     # plant's step at that instant makes), and the step computes no output nobody reads (reaction
-    # forces, contact results) and copies no State: 1.5-1.9x faster (README, Speed). Its force outputs
+    # forces, contact results) and copies no State: 1.5-1.9x faster (docs/drake_notes.md). Its force outputs
     # (the logged net actuation) are then computed from the state and inputs at the logging time.
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.time_step, discrete_contact_approximation="sap",

@@ -75,7 +75,7 @@ class ArmSpec:
 
 def paper_arm(d2: float = 0.30, d4: float = 0.30, d6: float = 0.25, tool: float = 0.10,
               capsule_radius: float = 0.05) -> ArmSpec:
-    """The arm of Table 1 with our numbers for the symbols d2, d4, d6 (see README: 'Reading the paper').
+    """The arm of Table 1 with our numbers for the symbols d2, d4, d6 (docs/paper_to_code.md, how we read the paper).
 
     Table 1's 'length of linkages' column holds d2, d4, d6 in rows 2, 4 and 6; we read them as the
     link lengths a_{i-1} of those rows, so the arm lies straight along its base x-axis at θ = 0.

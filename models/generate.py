@@ -162,7 +162,7 @@ def main(argv=None) -> int:
     import re
     import sys
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=PACKAGE_DIR)
+    parser.add_argument("--out", type=Path, default=PACKAGE_DIR, help="the folder to write the package into (default: models/vp_apf_dual_arm)")
     parser.add_argument("--package", default=PACKAGE_NAME, help="package name (another for another robot)")
     args = parser.parse_args(argv)
     if not re.fullmatch(PACKAGE_NAME_PATTERN, args.package):

@@ -65,7 +65,7 @@ class VpApfParams:
         backend: where a step's geometry comes from: `compiled` (each arm's serial chain and capsules,
             read from the plant once, Section 3.1's segment distance, in compiled code), `scene_graph`
             (SceneGraph's signed distances and the plant's Jacobians, any robot) or `auto` (the
-            default: compiled where the robot allows it); the law is the same (README).
+            default: compiled where the robot allows it); the law is the same (docs/performance.md).
     """
 
     zeta: float = 6.0
@@ -144,7 +144,7 @@ LEADERS = ("auto", "left", "right")
 class VpApfPlusParams(VpApfParams):
     """
     `vp_apf_plus`: our law on top of VP-APF (every VpApfParams field keeps its meaning). Each
-    component has a switch, so that its contribution can be measured (README, ablation table).
+    component has a switch, so that its contribution can be measured (docs/vp_apf_plus.md, ablation).
 
     Two defaults differ from VP-APF's: n = 3, Algorithm 2's lf0³ and lf0², and η = (1/600)/p0 =
     1/30, the same repulsion as VP-APF's where the goal distance is capped (g = p0). With n = 3 both

@@ -22,7 +22,7 @@ class VpApfController(ApfLawBase):
           v_rep2 = (n/2) η (1/ρ − 1/p1)² g^(n−1)
           v_rep  = (v_rep1 + v_rep2) n̂,   n̂ the unit vector from the other arm's witness point to
                                            this arm's (away from the obstacle; Eq 19 as printed
-                                           points towards it, see README)
+                                           points towards it, docs/paper_to_code.md)
           with the goal distance g = min(‖e‖, goal_factor_cap): Algorithm 2 uses the saturated
           attraction step lf0 = min(‖e‖, p0) there (cap = p0, the default); cap = inf is Eq 20 as
           printed.

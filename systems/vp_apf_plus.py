@@ -1,5 +1,5 @@
 """VpApfPlusController: `vp_apf_plus`, our law on top of the paper's VP-APF (Eq 18–23), for arms that
-must pass each other. Every component is a switch of `VpApfPlusParams` (README: ablation table).
+must pass each other. Every component is a switch of `VpApfPlusParams` (docs/vp_apf_plus.md: ablation).
 
 For arm k with end-effector E, in every control period:
 
