@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from diagrams.scenario import Scenario, overlay
+from systems.quintic import quintic_blend
 
 FAMILIES = ("free", "crossing", "conflicting")
 BENCH_METHODS = ("quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
@@ -73,7 +74,7 @@ class _Sampler:
 
     def straight_path_min_distance(self, q0, q1, n=40):
         s = np.linspace(0.0, 1.0, n)
-        return min(self.f.distance(q0 + (10 * u**3 - 15 * u**4 + 6 * u**5) * (q1 - q0)) for u in s)
+        return min(self.f.distance(q0 + quintic_blend(u)[0] * (q1 - q0)) for u in s)
 
     def ik_goal(self, q0, goals):
         """The goal configuration the quintic will use: the same IK, seeds and generator as

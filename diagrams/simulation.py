@@ -155,9 +155,7 @@ class Simulation:
             attributes = getattr(system, "__dict__", None)
             if attributes is None:
                 continue
-            peers = attributes.get("_pydrake_internal_ref_cycle_peers")
-            if isinstance(peers, set):
-                peers.clear()
+            release_ref_cycle_peers(system)
             if not type(system).__module__.startswith("pydrake"):  # ours: a Python LeafSystem
                 attributes.clear()
         self.simulator = self.diagram = self.controller = self.station = self.visualizer = self._ee = None
@@ -181,6 +179,26 @@ class Simulation:
             x = self.logs()["state"].data()
             self._ee = ee_positions(self.station.plant, self.station.arms, x[:self.station.plant.num_positions()])
         return self._ee
+
+
+# pydrake's private name for what a system added to a builder keeps alive (pydrake 1.51,
+# bindings/pydrake/common/ref_cycle_pybind.h): the one private pydrake name this project uses, here
+# alone; tests/test_memory.py fails at once if pydrake renames it.
+PYDRAKE_REF_CYCLE_PEERS = "_pydrake_internal_ref_cycle_peers"
+
+
+def ref_cycle_peers(system):
+    """The set of objects pydrake keeps alive with `system` (its ref-cycle peers), or None."""
+    peers = getattr(system, "__dict__", {}).get(PYDRAKE_REF_CYCLE_PEERS)
+    return peers if isinstance(peers, set) else None
+
+
+def release_ref_cycle_peers(system) -> None:
+    """Drop `system`'s ref-cycle peers, so that Python's collector can free its diagram once nothing
+    else refers to it (`Simulation.close`)."""
+    peers = ref_cycle_peers(system)
+    if peers is not None:
+        peers.clear()
 
 
 def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True, goals_input: bool = False) -> Simulation:

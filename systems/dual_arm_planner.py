@@ -34,7 +34,8 @@ class DualArmPlanner:
             robot–robot padding and edge step, and solves its IK on the checker's own model.
         arms: the (left, right) `ArmHandles` of the checker's plant.
         safety_distance: d [m].
-        margin: [m], the postures and paths keep the arms d + margin apart.
+        margin: [m], the postures and paths keep the arms d + margin apart, unless a call names its
+            own `margin`.
         edge_step: [rad], the collision checker's interpolation step along an edge.
         joint_margin: [rad], goal postures keep their joints this far inside the joint limits where
             they can (the law's joint-limit term pushes joints out of that band, and a posture inside
@@ -49,7 +50,8 @@ class DualArmPlanner:
         self.plant = self._model.plant()
         self.safety_distance = float(safety_distance)
         checker.set_edge_step_size(edge_step)
-        self.set_margin(margin)
+        self.margin = float(margin)
+        self._clearance(None)  # `free` and `edge_free` check at the padding of the last call that set one
         self._root = self._model.CreateDefaultContext()
         self._ctx = self.plant.GetMyMutableContextFromRoot(self._root)
         self._sg_ctx = self._model.scene_graph().GetMyContextFromRoot(self._root)
@@ -61,10 +63,12 @@ class DualArmPlanner:
         self.joint_margin = float(joint_margin)
         self.ik_iterations = int(ik_iterations)
 
-    def set_margin(self, margin: float) -> None:
-        """Postures and paths from now on keep the arms d + margin apart."""
-        self.clearance = self.safety_distance + float(margin)
-        self.checker.SetPaddingAllRobotRobotPairs(self.clearance)
+    def _clearance(self, margin: float | None) -> float:
+        """d + margin (the planner's own margin where None), set as the collision checker's robot–robot
+        padding for the call that asks."""
+        clearance = self.safety_distance + (self.margin if margin is None else float(margin))
+        self.checker.SetPaddingAllRobotRobotPairs(clearance)
+        return clearance
 
     def _ee_depths(self, nq) -> np.ndarray:
         """How deep each end-effector point lies inside its own arm's collision geometry [m] (0 if
@@ -105,6 +109,7 @@ class DualArmPlanner:
 
     # -- goal posture -----------------------------------------------------------------------------
     def _ik(self, q_start, goals, guess, leader, clearance, tol, inside=False):
+        """One IK solve; `clearance`: the arms' least distance [m], or None (the other arm ignored)."""
         W = self.plant.world_frame()
         ik = InverseKinematics(self.plant, self._ctx)
         for i, (arm, goal) in enumerate(zip(self.arms, goals)):
@@ -113,8 +118,8 @@ class DualArmPlanner:
                 ik.AddPositionConstraint(arm.ee_frame, np.zeros(3), W, g - tol, g + tol)
             else:
                 ik.AddPositionCost(W, g, arm.ee_frame, np.zeros(3), 100.0 * np.eye(3))
-        if clearance:
-            ik.AddMinimumDistanceLowerBoundConstraint(self.clearance + 0.002, self.clearance + 0.05)
+        if clearance is not None:
+            ik.AddMinimumDistanceLowerBoundConstraint(clearance + 0.002, clearance + 0.05)
         prog = ik.prog()
         if inside:
             lo, hi = self.q_lower + self.joint_margin, self.q_upper - self.joint_margin
@@ -133,7 +138,7 @@ class DualArmPlanner:
         return np.clip(result.GetSolution(ik.q()), self.q_lower, self.q_upper)
 
     def goal_configuration(self, q_start, goals, rng, leader: int | None = None, seeds: int = 6,
-                           tol: float = 1e-4):
+                           tol: float = 1e-4, margin: float | None = None):
         """A configuration near q_start with both end-effectors on `goals` and the arms d + margin
         apart; with `leader` (0 left, 1 right) only the leader's end-effector is constrained and
         the follower's is pulled towards its goal. The seeds: the nearest posture that ignores the
@@ -144,7 +149,8 @@ class DualArmPlanner:
         inside the joint limits where the solver finds one that does. None if none."""
         q_start = np.asarray(q_start, dtype=float)
         goals = np.asarray(goals, dtype=float)
-        free_ik = self._ik(q_start, goals, q_start, leader, clearance=False, tol=tol)
+        clearance = self._clearance(margin)
+        free_ik = self._ik(q_start, goals, q_start, leader, clearance=None, tol=tol)
         guesses = ([free_ik] if free_ik is not None else []) + [q_start]
         if leader is not None and free_ik is not None:  # the leader at its goal, the follower where it is
             stay = q_start.copy()
@@ -156,7 +162,7 @@ class DualArmPlanner:
                                                                    np.minimum(self.q_upper, np.pi))
             q = None
             for inside in ((True, False) if self.joint_margin > 0.0 else (False,)):
-                q = self._ik(q_start, goals, guess, leader, clearance=True, tol=tol, inside=inside)
+                q = self._ik(q_start, goals, guess, leader, clearance=clearance, tol=tol, inside=inside)
                 if q is not None:
                     break
             if q is None or not self.free(q):
@@ -174,11 +180,12 @@ class DualArmPlanner:
         return min((f for f in found if f[0] <= best_miss + 0.02), key=lambda f: f[1])[2]
 
     # -- path -------------------------------------------------------------------------------------
-    def path(self, q_start, q_goal, rng, max_iterations: int = 1500, step: float = 0.25):
+    def path(self, q_start, q_goal, rng, max_iterations: int = 1500, step: float = 0.25, margin: float | None = None):
         """Waypoints (K, nq) from q_start to q_goal whose edges are all collision-free at d + margin,
         or None. q_start itself may be inside the padding (a start near d): its first edge is then
         accepted if it does not bring the arms closer."""
         q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
+        self._clearance(margin)
         if not self.free(q_goal):
             return None
         start_ok = self.free(q_start)

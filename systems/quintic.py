@@ -8,6 +8,12 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
+def quintic_blend(s: float) -> tuple[float, float]:
+    """The fifth-order blend of the paper's baseline and its derivative at s ∈ [0, 1]:
+    (10 s³ − 15 s⁴ + 6 s⁵, 30 s² − 60 s³ + 30 s⁴), zero velocity and acceleration at both ends."""
+    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
+
+
 class QuinticTrajectory(LeafSystem):
     """q(t) = q0 + (qf − q0)(10 s³ − 15 s⁴ + 6 s⁵), s = t/T clipped to [0, 1]: zero velocity and
     acceleration at both ends (the fifth-order polynomial the paper plans with). No avoidance.
@@ -31,8 +37,8 @@ class QuinticTrajectory(LeafSystem):
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
         s = min(max(context.get_time() / self._T, 0.0), 1.0)
-        pos = 10 * s**3 - 15 * s**4 + 6 * s**5
-        vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / self._T
+        pos, rate = quintic_blend(s)
+        vel = rate / self._T
         discrete_state.get_mutable_vector(self._index).SetFromVector(
             np.concatenate((self._q0 + pos * self._dq, vel * self._dq)))
         discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6

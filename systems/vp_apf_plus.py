@@ -176,8 +176,7 @@ class VpApfPlusController(VpApfController):
             proven = planner.goals_conflict(goals, self._d)
             if not proven:
                 for margin in margins:
-                    planner.set_margin(margin)
-                    q_goal = planner.goal_configuration(q, goals, rng, seeds=3)
+                    q_goal = planner.goal_configuration(q, goals, rng, seeds=3, margin=margin)
                     if q_goal is not None:
                         break
             if q_goal is None:
@@ -194,8 +193,7 @@ class VpApfPlusController(VpApfController):
             first = None
             for leader in (yield_leader, 1 - yield_leader):
                 for margin in (2.0 * P.plan_margin, P.plan_margin, 0.5 * P.plan_margin):
-                    planner.set_margin(margin)
-                    q_goal = planner.goal_configuration(q, goals, rng, leader=leader, seeds=4)
+                    q_goal = planner.goal_configuration(q, goals, rng, leader=leader, seeds=4, margin=margin)
                     if q_goal is not None:
                         break
                 if q_goal is None:
@@ -204,8 +202,7 @@ class VpApfPlusController(VpApfController):
                     first = (q_goal, leader)
                 if not P.plan:
                     break
-                planner.set_margin(P.plan_margin)
-                path = planner.path(q, q_goal, rng)
+                path = planner.path(q, q_goal, rng, margin=P.plan_margin)
                 if path is not None:
                     return self._planned(path, q, q_goal, goals, 1 - leader, conflict)
             if first is None:
@@ -214,9 +211,8 @@ class VpApfPlusController(VpApfController):
             yielding = 1 - leader
         if q_goal is None:
             return self._direct_plan(q, goals)
-        if yielding >= 0:
-            planner.set_margin(P.plan_margin)
-        path = planner.path(q, q_goal, rng) if P.plan else None
+        # A yield's path keeps plan_margin; the goal posture's keeps the margin it was found with.
+        path = planner.path(q, q_goal, rng, margin=P.plan_margin if yielding >= 0 else margin) if P.plan else None
         return self._planned(path, q, q_goal, goals, yielding, conflict)
 
     def _planned(self, path, q, q_goal, goals, yielding, conflict) -> Plan:

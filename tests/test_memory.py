@@ -44,3 +44,21 @@ class TestBoundedMemory(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestPydrakeRefCyclePeers(unittest.TestCase):
+    """`Simulation.close` frees a diagram through pydrake's private ref-cycle peers: when pydrake
+    renames or removes them, this fails (and closing would quietly free nothing)."""
+
+    def test_a_python_system_in_a_built_diagram_has_its_peers(self):
+        from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+        from diagrams.simulation import ref_cycle_peers
+        builder = DiagramBuilder()
+        system = builder.AddSystem(LeafSystem())
+        diagram = builder.Build()
+        peers = ref_cycle_peers(system)
+        self.assertIsNotNone(peers, "pydrake no longer keeps _pydrake_internal_ref_cycle_peers: see Simulation.close")
+        self.assertGreater(len(peers), 0)
+        del diagram
+
