@@ -76,27 +76,25 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: 
         qf = station.q0.copy()
         for arm in station.arms:
             qf[arm.q_indices] = goal_q[arm.name]
-        law = QuinticTrajectory(station.q0, qf, scenario.quintic_move_time, scenario.control_period)
-    elif scenario.method == "vp_apf":
-        law = VpApfController(station.plant, station.arms, goals, scenario.safety_distance,
-                              scenario.control_period, scenario.goal_tolerance, station.q0,
-                              scenario.vp_apf, seed=scenario.seed, inspector=inspector, goals_input=goals_input)
-    elif scenario.method == "vp_apf_plus":
-        from diagrams.diffik_qp import make_collision_checker
-        from systems.dual_arm_planner import DualArmPlanner
-        from systems.vp_apf_plus import VpApfPlusController
-        P = scenario.vp_apf_plus
-        checker, arms = make_collision_checker(scenario)
-        planner = DualArmPlanner(checker=checker, arms=arms,
-                                 safety_distance=scenario.safety_distance, margin=P.plan_margin,
-                                 joint_margin=P.limit_band, ik_iterations=P.ik_iterations)
-        law = VpApfPlusController(station.plant, station.arms, goals, scenario.safety_distance,
-                                  scenario.control_period, scenario.goal_tolerance, station.q0, P,
-                                  seed=scenario.seed, planner=planner, inspector=inspector, goals_input=goals_input)
-    elif scenario.method == "t_apf":
-        law = TApfController(station.plant, station.arms, goals, scenario.safety_distance,
-                             scenario.control_period, scenario.goal_tolerance, station.q0, scenario.t_apf, inspector=inspector,
-                             goals_input=goals_input)
+        law = QuinticTrajectory(q0=station.q0, qf=qf, move_time=scenario.quintic_move_time,
+                                control_period=scenario.control_period)
+    elif scenario.method in ("vp_apf", "t_apf", "vp_apf_plus"):
+        common = dict(plant=station.plant, arms=station.arms, goals=goals, safety_distance=scenario.safety_distance,
+                      control_period=scenario.control_period, goal_tolerance=scenario.goal_tolerance, q0=station.q0,
+                      params=getattr(scenario, scenario.method), inspector=inspector, goals_input=goals_input)
+        if scenario.method == "t_apf":
+            law = TApfController(**common)
+        elif scenario.method == "vp_apf":
+            law = VpApfController(**common, seed=scenario.seed)
+        else:
+            from diagrams.diffik_qp import make_collision_checker
+            from systems.dual_arm_planner import DualArmPlanner
+            from systems.vp_apf_plus import VpApfPlusController
+            P = scenario.vp_apf_plus
+            checker, arms = make_collision_checker(scenario)
+            planner = DualArmPlanner(checker=checker, arms=arms, safety_distance=scenario.safety_distance,
+                                     margin=P.plan_margin, joint_margin=P.limit_band, ik_iterations=P.ik_iterations)
+            law = VpApfPlusController(**common, seed=scenario.seed, planner=planner)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
     return law

@@ -85,7 +85,8 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
     order = np.concatenate([a.q_indices for a in station.arms])
     q_lower, q_upper = np.empty(nq), np.empty(nq)
     q_lower[order], q_upper[order] = lower, upper
-    glue = builder.AddNamedSystem("diffik_qp", DiffIkIntegrator(station.q0, q_lower, q_upper, scenario.control_period))
+    glue = builder.AddNamedSystem("diffik_qp", DiffIkIntegrator(q0=station.q0, q_lower=q_lower, q_upper=q_upper,
+                                                                  control_period=scenario.control_period))
     builder.Connect(dik.get_output_port_commanded_velocity(), glue.get_input_port())
     builder.Connect(glue.GetOutputPort("desired_state"), station.desired_state_input)
     return glue

@@ -72,8 +72,9 @@ def _build_floor(sc, times, desired):
     station = add_dual_arm_station(builder, sc)
     goals = np.array([sc.goal_left, sc.goal_right])
     law = builder.AddNamedSystem("floor", _PortsOnly(
-        desired.T, station.plant, station.arms, goals, sc.safety_distance, sc.control_period,
-        sc.goal_tolerance, station.q0, sc.vp_apf, inspector=station.scene_graph.model_inspector()))
+        desired.T, plant=station.plant, arms=station.arms, goals=goals, safety_distance=sc.safety_distance,
+        control_period=sc.control_period, goal_tolerance=sc.goal_tolerance, q0=station.q0, params=sc.vp_apf,
+        inspector=station.scene_graph.model_inspector()))
     builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
     builder.Connect(station.query_output, law.GetInputPort("query_object"))
     outputs = controller_outputs(builder, law)
@@ -87,8 +88,8 @@ class _PortsOnly(VpApfController):
     update, none of its geometry or arithmetic; the desired state is replayed from `recorded`
     (rows per control period)."""
 
-    def __init__(self, recorded, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(self, recorded, **kwargs):
+        super().__init__(**kwargs)
         self._recorded = recorded
 
     def _update(self, context, discrete_state):

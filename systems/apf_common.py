@@ -85,9 +85,8 @@ class ApfLawBase(LeafSystem):
             (vp_apf_plus's plan_status).
     """
 
-    def __init__(self, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, backend: str = "auto", *, inspector, goals_input: bool = False,
-                 memory=None):
+    def __init__(self, *, plant, arms, goals, safety_distance, influence_distance, control_period,
+                 goal_tolerance, q0, backend: str = "auto", inspector, goals_input: bool = False, memory=None):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)

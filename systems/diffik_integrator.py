@@ -23,7 +23,7 @@ class DiffIkIntegrator(LeafSystem):
     too: nothing is kept on the system).
     """
 
-    def __init__(self, q0, q_lower, q_upper, control_period: float):
+    def __init__(self, *, q0, q_lower, q_upper, control_period: float):
         super().__init__()
         self._q_lower, self._q_upper = np.asarray(q_lower, dtype=float), np.asarray(q_upper, dtype=float)
         self._dt = float(control_period)

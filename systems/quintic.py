@@ -22,7 +22,7 @@ class QuinticTrajectory(LeafSystem):
     `update_time_us` is that update's own wall time (a state read too: nothing is kept on the system).
     """
 
-    def __init__(self, q0, qf, move_time: float, control_period: float):
+    def __init__(self, *, q0, qf, move_time: float, control_period: float):
         super().__init__()
         self._q0 = np.asarray(q0, dtype=float)
         self._dq = np.asarray(qf, dtype=float) - self._q0

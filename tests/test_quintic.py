@@ -10,7 +10,7 @@ from systems.quintic import QuinticTrajectory
 class TestQuintic(unittest.TestCase):
     def test_boundary_conditions(self):
         q0, qf, T, dt = np.zeros(3), np.array([1.0, -0.5, 2.0]), 2.0, 0.005
-        sys_ = QuinticTrajectory(q0, qf, T, dt)
+        sys_ = QuinticTrajectory(q0=q0, qf=qf, move_time=T, control_period=dt)
         ctx = sys_.CreateDefaultContext()
         out = {}
         for t in (0.0, dt, T / 2, T - dt, T, T + 1.0):
@@ -28,7 +28,7 @@ class TestQuintic(unittest.TestCase):
     def test_update_time_is_state(self):
         # The update's own wall time is a discrete state (its output port) of each context: an update in
         # one context leaves another context of the same system untouched (nothing kept on the system).
-        sys_ = QuinticTrajectory(np.zeros(3), np.ones(3), 1.0, 0.005)
+        sys_ = QuinticTrajectory(q0=np.zeros(3), qf=np.ones(3), move_time=1.0, control_period=0.005)
         ctx, other = sys_.CreateDefaultContext(), sys_.CreateDefaultContext()
         self.assertEqual(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
         ctx.SetDiscreteState(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))

@@ -88,36 +88,12 @@ class VpApfRecord(NamedTuple):
     disturbance_speed: float
 
 
-class VpApfPlusRecord(NamedTuple):
-    """vp_apf_plus's parameters: VP-APF's (`VpApfRecord`'s fields first), then ours
-    (`VpApfPlusParams`; the switches as 0/1)."""
-    zeta: float
-    p0: float
-    eta: float
-    n: float
-    p1: float
-    cap: float
-    damping: float
-    floor: float
-    band: float
-    d: float
-    tol: float
-    stall_speed: float
-    disturbance_speed: float
-    posture_gain: float
-    track_error: float
-    path_acceleration: float
-    critical_clearance: float
-    limit_band: float
-    limit_gain: float
-    circulation: float
-    watchdog_speed: float
-    watchdog_time: float
-    dt: float
-    goal_posture: float
-    null_space: float
-    watchdog: float
-    damper_rate: float
+# vp_apf_plus's parameters: VP-APF's (`VpApfRecord`'s fields first, by construction), then ours
+# (`VpApfPlusParams`; the switches as 0/1).
+VpApfPlusRecord = NamedTuple("VpApfPlusRecord", [*VpApfRecord.__annotations__.items()] + [
+    (name, float) for name in ("posture_gain", "track_error", "path_acceleration", "critical_clearance", "limit_band",
+                               "limit_gain", "circulation", "watchdog_speed", "watchdog_time", "dt", "goal_posture",
+                               "null_space", "watchdog", "damper_rate")])
 
 
 @jit
