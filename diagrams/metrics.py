@@ -48,7 +48,7 @@ def pid_stability(sim, t: np.ndarray, q_samples: np.ndarray) -> dict:
     (`station.pid_step_bounds`) and the first time it fell to the plant's step or below (None: never):
     from there on the discrete PID loop diverges and its torques chatter between the effort limits."""
     from diagrams.station import pid_step_bounds
-    station, pid, h = sim.station, sim.scenario.pid, sim.scenario.time_step
+    station, pid, h = sim.station, sim.scenario.pid, sim.scenario.plant_config.time_step
     bounds = pid_step_bounds(station.plant, station.arms, station.pid_inertia, pid.bandwidth, pid.damping_ratio,
                              q_samples)
     bound, unstable_from = {}, {}

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
 
 from systems.apf_params import DiffIkParams, TApfParams, VpApfParams, VpApfPlusParams
 
@@ -65,7 +67,13 @@ class Scenario:
         goal_tolerance: [m], end-effector to goal distance that counts as reached.
         control_period: [s], period of the controller's discrete update (paper: one iteration).
         duration: [s] of simulated time.
-        time_step: [s], the MultibodyPlant's discrete step.
+        plant_config: Drake's `MultibodyPlantConfig` (`time_step` [s], the discrete plant's step; the
+            contact approximation; `use_sampled_output_ports: false`, so that a law updating at t reads
+            the state of t, docs/drake_notes.md).
+        simulator_config: Drake's `SimulatorConfig`: explicit Euler at the plant's step (the plant is
+            discrete; the integrator only carries the PIDs' error integral, and one derivative
+            evaluation per step keeps the PID and gravity ports from being recomputed at every RK
+            stage; `tests/test_scenarios.py` checks it against RK3), no real-time pacing.
         method: one of hold, quintic, t_apf, vp_apf, vp_apf_plus, diffik_qp.
         seed: seed of the random disturbance (Algorithm 1) and of anything else random.
         quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
@@ -88,7 +96,11 @@ class Scenario:
     goal_tolerance: float = 0.005
     control_period: float = 0.005
     duration: float = 10.0
-    time_step: float = 0.001
+    plant_config: MultibodyPlantConfig = field(default_factory=lambda: MultibodyPlantConfig(
+        time_step=0.001, discrete_contact_approximation="sap", use_sampled_output_ports=False))
+    simulator_config: SimulatorConfig = field(default_factory=lambda: SimulatorConfig(
+        integration_scheme="explicit_euler", max_step_size=0.001, use_error_control=False, target_realtime_rate=0.0,
+        publish_every_time_step=False))
     method: str = "vp_apf"
     seed: int = 0
     quintic_move_time: float = 5.0
@@ -209,12 +221,23 @@ def _shown(x) -> str:
     return repr(x)
 
 
+def _schema_fields(kind) -> dict | None:
+    """{field: type} of a dataclass or of one of Drake's config structs (its `__fields__`, which
+    yaml_load_typed reads), or None for a leaf type."""
+    if dataclasses.is_dataclass(kind):
+        return typing.get_type_hints(kind)
+    fields = getattr(kind, "__fields__", None)
+    if isinstance(fields, tuple) and all(hasattr(f, "name") and hasattr(f, "type") for f in fields):
+        return {f.name: f.type for f in fields}
+    return None
+
+
 def _check_shapes(data: dict, schema, prefix: str = "") -> None:
     """Refuse a value that yaml_load_typed would refuse, in one message form that names the field
     with its block and index (yaml_load_typed names only the last key, and for some values nothing:
     a block that is not a mapping gave the bare value, a word in a list of numbers one character of
     it), and a key the schema does not have, with the block it is in and the nearest key."""
-    types = typing.get_type_hints(schema)
+    types = _schema_fields(schema)
     for key, value in data.items():
         if not prefix and isinstance(key, str) and key.startswith("_"):
             continue  # yaml_load_typed drops root keys that begin with "_" (anchors, templates)
@@ -226,11 +249,11 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
             near = difflib.get_close_matches(str(key), list(types), n=1)
             raise ValueError(f"{prefix[:-1] + ' has no' if prefix else 'unknown'} key {key!r}"
                              + (f" (did you mean {near[0]}?)" if near else ""))
-        if dataclasses.is_dataclass(kind):
+        if _schema_fields(kind) is not None:
             if not isinstance(value, dict):
-                example = dataclasses.fields(kind)[0]
-                raise ValueError(f"{name} must be a mapping of its fields (such as {example.name}: "
-                                 f"{example.default}), got {_shown(value)}")
+                example = next(iter(_schema_fields(kind)))
+                raise ValueError(f"{name} must be a mapping of its fields (such as {example}: "
+                                 f"{_shown(getattr(kind(), example))}), got {_shown(value)}")
             _check_shapes(value, kind, name + ".")
         elif typing.get_origin(kind) is list:
             if not isinstance(value, list):
@@ -257,6 +280,19 @@ def _positive(name: str, x: float, allow_zero: bool = False) -> None:
         raise ScenarioError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} finite number, got {x}")
 
 
+def _validate_drake_configs(s: Scenario) -> None:
+    """What Drake would refuse late, or run for ever with, in the plant's and simulator's configs."""
+    pc, sim = s.plant_config, s.simulator_config
+    _positive("plant_config.time_step", pc.time_step)  # the laws and the PIDs need a discrete plant
+    for name in ("penetration_allowance", "stiction_tolerance", "sap_near_rigid_threshold"):
+        _positive(f"plant_config.{name}", getattr(pc, name), allow_zero=True)
+    for name in ("max_step_size", "accuracy"):
+        _positive(f"simulator_config.{name}", getattr(sim, name))
+    _positive("simulator_config.target_realtime_rate", sim.target_realtime_rate, allow_zero=True)
+    if sim.start_time != 0.0:
+        raise ScenarioError(f"simulator_config.start_time must be 0 (a run starts at t = 0), got {sim.start_time}")
+
+
 def validate(s: Scenario) -> None:
     """Checks that need no plant (reachability is checked where the plant is built)."""
     if not 0 <= s.seed < 2**63:
@@ -265,17 +301,19 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"unknown method {s.method!r} (one of: {', '.join(METHODS)})")
     for name in ("q0_left", "q0_right", "goal_left", "goal_right"):
         _finite(name, getattr(s, name), 6 if name.startswith("q0") else 3)
-    for name in ("duration", "control_period", "time_step", "goal_tolerance", "quintic_move_time"):
+    for name in ("duration", "control_period", "goal_tolerance", "quintic_move_time"):
         _positive(name, getattr(s, name))
+    _validate_drake_configs(s)
     _positive("safety_distance", s.safety_distance, allow_zero=True)
     if not s.robot.strip():
         raise ScenarioError("robot is empty: give the model file of both arms (a path or a package:// URL)")
     if s.left_model == s.right_model:
         raise ScenarioError(f"left_model and right_model are both {s.left_model!r}: the two arms are two model "
                             "instances of the robot")
-    if s.control_period < s.time_step - 1e-12:
-        raise ScenarioError(f"control_period {s.control_period} is shorter than time_step {s.time_step}")
-    for name, period, most in (("control_period", s.control_period, MAX_UPDATES), ("time_step", s.time_step, MAX_STEPS)):
+    h = s.plant_config.time_step
+    if s.control_period < h - 1e-12:
+        raise ScenarioError(f"control_period {s.control_period} is shorter than plant_config.time_step {h}")
+    for name, period, most in (("control_period", s.control_period, MAX_UPDATES), ("plant_config.time_step", h, MAX_STEPS)):
         if s.duration / period > most:
             raise ScenarioError(f"duration {s.duration} s at {name} {period} s is {s.duration / period:.3g} steps, "
                                 f"more than {most:.0e}: shorten duration or lengthen {name} "

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.controllers import add_controller
@@ -38,14 +38,6 @@ def _quiet_c_stdout():
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
-
-
-def simulator_config(scenario: Scenario) -> SimulatorConfig:
-    """Explicit Euler at the plant's step: the plant is discrete, so the integrator only carries the
-    PIDs' error integral; one derivative evaluation per step keeps the PID and gravity ports from being
-    recomputed at every RK stage (see STYLE.md). `tests/test_station.py` checks it against RK3."""
-    return SimulatorConfig(integration_scheme="explicit_euler", max_step_size=scenario.time_step,
-                           use_error_control=False, target_realtime_rate=0.0, publish_every_time_step=False)
 
 
 def solve_goal_ik(plant, arm, goal, q_seed, rng, tries: int = 12, tol: float = 1e-4):
@@ -251,7 +243,10 @@ def assemble(builder, station: DualArmStation, scenario: Scenario, controller=No
     """Build the diagram, give it the scenario's simulator configuration and start the plant at q0."""
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    try:
+        ApplySimulatorConfig(scenario.simulator_config, simulator)
+    except (RuntimeError, ValueError) as e:  # an integration scheme Drake does not know, or cannot run so
+        raise ScenarioError(f"simulator_config: {str(e).strip().splitlines()[0]}") from None
     plant_ctx = station.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     station.plant.SetPositions(plant_ctx, station.q0)
     return Simulation(scenario, station, controller, diagram, simulator, visualizer)

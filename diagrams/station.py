@@ -286,9 +286,9 @@ def check_pid_stability(M, M_diag, arms, scenario: Scenario) -> None:
     for arm in arms:
         i = arm.v_indices
         h_max = pid_time_step_bound(M[np.ix_(i, i)], M_diag[i], w, z)
-        if scenario.time_step >= h_max:
+        if scenario.plant_config.time_step >= h_max:
             raise ScenarioError(
-                f"time_step {scenario.time_step} s makes the {arm.name} arm's joint PIDs unstable "
+                f"time_step {scenario.plant_config.time_step} s makes the {arm.name} arm's joint PIDs unstable "
                 f"(pid.bandwidth {w} rad/s, pid.damping_ratio {z}): it must be below {h_max:.3g} s, "
                 "or lower pid.bandwidth")
 
@@ -300,9 +300,10 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     # plant's step at that instant makes), and the step computes no output nobody reads (reaction
     # forces, contact results) and copies no State: 1.5-1.9x faster (docs/drake_notes.md). Its force outputs
     # (the logged net actuation) are then computed from the state and inputs at the logging time.
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=scenario.time_step, discrete_contact_approximation="sap",
-                             use_sampled_output_ports=False), builder)
+    try:
+        plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    except (RuntimeError, ValueError) as e:  # a contact model or approximation Drake does not know
+        raise ScenarioError(f"plant_config: {str(e).strip().splitlines()[0]}") from None
     arms = load_dual_arm(plant, scene_graph, scenario)
     q0 = initial_positions(plant, arms, scenario)
     nq, nv = plant.num_positions(), plant.num_velocities()
@@ -318,7 +319,7 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     w, z, kir = scenario.pid.bandwidth, scenario.pid.damping_ratio, scenario.pid.ki_ratio
     # The start pose's inertias give gains that can need a step under 1 ms at poses a run reaches
     # later (0.66 ms at the worst pose found, where the loop diverged into effort-limit chatter).
-    M_diag, gain_scale = pid_inertia_stable_everywhere(plant, arms, M_diag, q0, w, z, scenario.time_step)
+    M_diag, gain_scale = pid_inertia_stable_everywhere(plant, arms, M_diag, q0, w, z, scenario.plant_config.time_step)
 
     desired = builder.AddNamedSystem("desired_state", PassThrough(nq + nv))
     gravity = builder.AddNamedSystem(

@@ -33,10 +33,10 @@ class TestRefusedSettings(unittest.TestCase):
 
     def test_unstable_pid_step_is_refused_with_the_bound(self):
         with tempfile.TemporaryDirectory() as d:
-            for text in ("time_step: 0.5\ncontrol_period: 0.5\n", "pid: {bandwidth: 5000.0}\n"):
+            for text in ("plant_config: {time_step: 0.5}\ncontrol_period: 0.5\n", "pid: {bandwidth: 5000.0}\n"):
                 with self.subTest(text):
                     self.assertOneLineError(["--scenario-file", self._file(d, text)], "joint PIDs unstable")
-            rc, _, err = main("--scenario-file", self._file(d, "time_step: 0.002\ncontrol_period: 0.004\n"),
+            rc, _, err = main("--scenario-file", self._file(d, "plant_config: {time_step: 0.002}\ncontrol_period: 0.004\n"),
                               "--duration", "0.05", "--method", "hold")
             self.assertEqual(rc, 0, err)  # below the bound (3.4 ms at the paper's start pose)
 
@@ -58,7 +58,7 @@ class TestRefusedSettings(unittest.TestCase):
 
     def test_too_many_updates_is_refused(self):
         with tempfile.TemporaryDirectory() as d:
-            self.assertOneLineError(["--scenario-file", self._file(d, "control_period: 1.0e-7\ntime_step: 1.0e-7\n")],
+            self.assertOneLineError(["--scenario-file", self._file(d, "control_period: 1.0e-7\nplant_config: {time_step: 1.0e-7}\n")],
                                     "more than 1e+06")
 
     def test_unwritable_outputs_are_refused_before_the_run(self):
@@ -254,16 +254,23 @@ def _bad(default):
 SKIPPED = ("robot", "left_model", "right_model", "ee_frame", "description")
 
 
+def _names(obj) -> list:
+    """The field names of a dataclass or of one of Drake's config structs (`__fields__`)."""
+    if dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj)]
+    return [f.name for f in getattr(type(obj), "__fields__", ())]
+
+
 def _fields(obj, prefix=()):
-    """(path, default) of every leaf field of the dataclass `obj`."""
-    for f in dataclasses.fields(obj):
-        default = getattr(obj, f.name)
-        if f.name in SKIPPED:
+    """(path, default) of every leaf field of the dataclass or Drake config struct `obj`."""
+    for name in _names(obj):
+        default = getattr(obj, name)
+        if name in SKIPPED:
             continue
-        if dataclasses.is_dataclass(default):
-            yield from _fields(default, prefix + (f.name,))
+        if _names(default):
+            yield from _fields(default, prefix + (name,))
         else:
-            yield prefix + (f.name,), default
+            yield prefix + (name,), default
 
 
 FIELDS = list(_fields(Scenario()))

@@ -7,7 +7,7 @@ import unittest
 import numpy as np
 
 from diagrams.scenario import METHODS, builtin_scenarios, load_scenario
-from diagrams.simulation import build_simulation, simulator_config
+from diagrams.simulation import build_simulation
 
 
 def run(name, method, **overrides):
@@ -56,18 +56,15 @@ class TestScenarios(unittest.TestCase):
         """The integrator only carries the PIDs' error integral. The plant is discrete, so between two
         plant steps that integral's derivative is constant and explicit Euler at the plant step is
         exact: with an integral gain on, it matches error-controlled RK3 to 1e-9 rad."""
-        from pydrake.systems.analysis import ApplySimulatorConfig
         traj = []
         for scheme in ("explicit_euler", "runge_kutta3"):
             sc = load_scenario("crossing")
             sc.duration = 2.0
             sc.pid.ki_ratio = 2.0
-            sim = build_simulation(sc)
-            cfg = simulator_config(sc)
-            cfg.integration_scheme = scheme
+            sc.simulator_config.integration_scheme = scheme  # the scenario's own SimulatorConfig
             if scheme != "explicit_euler":
-                cfg.use_error_control, cfg.accuracy = True, 1e-6
-            ApplySimulatorConfig(cfg, sim.simulator)
+                sc.simulator_config.use_error_control, sc.simulator_config.accuracy = True, 1e-6
+            sim = build_simulation(sc)
             sim.run()
             traj.append(sim.logs()["state"].data()[:12])
         self.assertLess(np.abs(traj[0] - traj[1]).max(), 1e-9)

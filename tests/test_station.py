@@ -71,7 +71,7 @@ class TestStation(unittest.TestCase):
         m = sim.run()
         x = sim.logs()["state"].data()
         self.assertFalse(m["pid_unstable"])
-        self.assertGreater(m["pid_step_bound_s"]["right"], sim.scenario.time_step)
+        self.assertGreater(m["pid_step_bound_s"]["right"], sim.scenario.plant_config.time_step)
         self.assertEqual(m["pid_gain_scale"], {k: round(c, 4) for k, c in st.pid_gain_scale.items()})
         self.assertLess(np.abs(x[18:, -20:]).max(), 1e-3)  # at rest in the last 0.1 s
         np.testing.assert_allclose(x[6:12, -1], q[6:], atol=1e-4)
