@@ -107,8 +107,9 @@ def pair_repulsions(p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, keep, wei
 
 @jit
 def map_into(qd, J, v, mapping, k):
-    """q̇ += the joint speeds of Cartesian v at a point of Jacobian J: k Jᵀ v (Eq 14, k the gain) or
-    J⁺ v (Eq 21–22, k the damping λ of the least-squares inverse)."""
+    """q̇ += the joint speeds of Cartesian v at a point of Jacobian J: k Jᵀ v (T-APF: the total force
+    of Eq 13–14 mapped through the transpose, k the gain) or J⁺ v (Eq 21–22, k the damping λ of the
+    least-squares inverse)."""
     if mapping == TRANSPOSE:
         add_transpose(qd, J, v, k)
     else:
