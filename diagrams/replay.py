@@ -51,7 +51,7 @@ def add_replay(builder, station: DualArmStation, scenario, meshcat) -> MeshcatVi
     """Add the visualizer and the closest-pair marker to `builder`; draw the goals and frame the camera.
     Returns the visualizer (whose recording `Simulation.run` starts and publishes)."""
     colour_arms(station)
-    visualizer = MeshcatVisualizer.AddToBuilder(builder, station.scene_graph, meshcat,
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, station.query_output, meshcat,
                                                 MeshcatVisualizerParams(publish_period=1 / FPS))
     marker = builder.AddNamedSystem("closest_pair_marker", ClosestPairMarker(
         meshcat, scenario.safety_distance, _influence_distance(scenario), period=1 / FPS,

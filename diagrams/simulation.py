@@ -143,7 +143,7 @@ class Simulation:
         bounds the memory."""
         if self.diagram is None:
             return
-        for system in self.diagram.GetSystems():
+        for system in _all_systems(self.diagram):
             attributes = getattr(system, "__dict__", None)
             if attributes is None:
                 continue
@@ -177,6 +177,15 @@ class Simulation:
 # bindings/pydrake/common/ref_cycle_pybind.h): the one private pydrake name this project uses, here
 # alone; tests/test_memory.py fails at once if pydrake renames it.
 PYDRAKE_REF_CYCLE_PEERS = "_pydrake_internal_ref_cycle_peers"
+
+
+def _all_systems(diagram):
+    """Every system of `diagram`, those of its sub-diagrams (the station) included, and the diagrams."""
+    from pydrake.systems.framework import Diagram
+    for system in diagram.GetSystems():
+        yield system
+        if isinstance(system, Diagram):
+            yield from _all_systems(system)
 
 
 def ref_cycle_peers(system):

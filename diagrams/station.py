@@ -9,7 +9,7 @@ A controller plugs in by reading `station.state_output` (the plant's full state 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -176,17 +176,46 @@ def selection(rows, n: int) -> np.ndarray:
 
 @dataclass
 class DualArmStation:
-    builder: DiagramBuilder
+    """The station: a Diagram (`diagram`, named `station`) of the plant, SceneGraph, the joint PIDs,
+    gravity feed-forward and the clearance monitor, and what a controller needs to know of it.
+
+    .. pydrake_system::
+
+        name: station
+        input_ports:
+        - desired_state
+        output_ports:
+        - state
+        - query_object
+        - net_actuation
+        - min_distance
+        - desired_state
+
+    `desired_state` in: the PIDs' [q; v] (the plant's order); out: the plant's state, SceneGraph's
+    query object, the plant's net actuation, the arms' least signed distance (ArmClearanceMonitor:
+    [distance, 1 where Section 3.1 stood in]) and the desired state as received. Nothing is logged
+    inside it: `add_dual_arm_station` adds it to a builder with the loggers a run reads."""
+
+    diagram: object
     plant: object
     scene_graph: SceneGraph
     arms: tuple
     q0: np.ndarray
-    state_output: object
-    query_output: object
-    desired_state_input: object
-    loggers: dict
     pid_inertia: np.ndarray  # (nv,) the inertias the PIDs' gains were made from (`pid_inertia_stable_everywhere`)
     pid_gain_scale: dict  # by arm name: the factor on the start pose's apparent inertias (≤ 1)
+    loggers: dict = field(default_factory=dict)  # the caller's: name -> VectorLogSink
+
+    @property
+    def desired_state_input(self):
+        return self.diagram.GetInputPort("desired_state")
+
+    @property
+    def state_output(self):
+        return self.diagram.GetOutputPort("state")
+
+    @property
+    def query_output(self):
+        return self.diagram.GetOutputPort("query_object")
 
 
 def pid_time_step_bound(M, m, w: float, z: float) -> float:
@@ -294,7 +323,23 @@ def check_pid_stability(M, M_diag, arms, scenario: Scenario) -> None:
 
 
 def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArmStation:
-    """Add plant, SceneGraph, PIDs, gravity feed-forward and loggers to `builder`."""
+    """Add the station (`make_dual_arm_station`) to `builder`, with the loggers a run reads (its
+    state, net actuation, clearance and desired state, every control period)."""
+    station = make_dual_arm_station(scenario)
+    builder.AddSystem(station.diagram)
+    period, d = scenario.control_period, station.diagram
+    station.loggers.update({
+        "state": LogVectorOutput(d.GetOutputPort("state"), builder, period),
+        "torque": LogVectorOutput(d.GetOutputPort("net_actuation"), builder, period),
+        "min_distance": LogVectorOutput(d.GetOutputPort("min_distance"), builder, period),
+        "desired": LogVectorOutput(d.GetOutputPort("desired_state"), builder, period),
+    })
+    return station
+
+
+def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
+    """The station Diagram of `scenario` (see DualArmStation), not yet in any builder."""
+    builder = DiagramBuilder()
     # Unsampled output ports: the plant's step is then a discrete update, as every other system's,
     # so a controller updating at the same instant reads the state of that instant (not the one the
     # plant's step at that instant makes), and the step computes no output nobody reads (reaction
@@ -346,18 +391,16 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(
         scene_graph.model_inspector(), arm_geometry=arm_geometry_if_needed(plant, scene_graph, arms)))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
-    period = scenario.control_period
-    loggers = {
-        "state": LogVectorOutput(plant.get_state_output_port(), builder, period),
-        "torque": LogVectorOutput(plant.get_net_actuation_output_port(), builder, period),
-        "min_distance": LogVectorOutput(monitor.get_output_port(), builder, period),
-        "desired": LogVectorOutput(desired.get_output_port(), builder, period),
-    }
-    return DualArmStation(builder=builder, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
-                          state_output=plant.get_state_output_port(),
-                          query_output=scene_graph.get_query_output_port(),
-                          desired_state_input=desired.get_input_port(), loggers=loggers, pid_inertia=M_diag,
-                          pid_gain_scale=gain_scale)
+    builder.ExportInput(desired.get_input_port(), "desired_state")
+    builder.ExportOutput(plant.get_state_output_port(), "state")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(plant.get_net_actuation_output_port(), "net_actuation")
+    builder.ExportOutput(monitor.get_output_port(), "min_distance")
+    builder.ExportOutput(desired.get_output_port(), "desired_state")
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return DualArmStation(diagram=diagram, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
+                          pid_inertia=M_diag, pid_gain_scale=gain_scale)
 
 
 def make_plant(scenario: Scenario, time_step: float = 0.0):

@@ -92,7 +92,7 @@ class TestReplayScene(unittest.TestCase):
         np.testing.assert_allclose(X.translation(), p_A, atol=1e-9)
         np.testing.assert_allclose(X.rotation().col(2) * length, p_B - p_A, atol=1e-9)
         self.assertEqual(shown, band(distance, self.sc.safety_distance, self.sc.vp_apf.p1))
-        monitor = sim.diagram.GetSubsystemByName("clearance_monitor")
+        monitor = sim.station.diagram.GetSubsystemByName("clearance_monitor")
         self.assertAlmostEqual(distance, monitor.get_output_port().Eval(monitor.GetMyContextFromRoot(root))[0],
                                delta=1e-12)
         marker.ForcedPublish(marker.GetMyContextFromRoot(root))  # publishes without error

@@ -281,7 +281,7 @@ class TestOtherCollisionGeometry(unittest.TestCase):
                         goal_right=[0.618, 0.0427, -0.354], safety_distance=0.4)
             with_box = Scenario(robot=str(Path(d) / "dual_arm.dmd.yaml"), **base)
             sim = build_simulation(with_box)
-            self.assertIsNotNone(sim.diagram.GetSubsystemByName("clearance_monitor")._arm_geometry)
+            self.assertIsNotNone(sim.station.diagram.GetSubsystemByName("clearance_monitor")._arm_geometry)
             self.assertTrue(sim.controller.has_foreign_geometry)
             m = sim.run()
             tel = sim.logs()["telemetry"].data()
