@@ -81,7 +81,8 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: 
     elif scenario.method in ("vp_apf", "t_apf", "vp_apf_plus"):
         common = dict(plant=station.plant, arms=station.arms, goals=goals, safety_distance=scenario.safety_distance,
                       control_period=scenario.control_period, goal_tolerance=scenario.goal_tolerance, q0=station.q0,
-                      params=getattr(scenario, scenario.method), inspector=inspector, goals_input=goals_input)
+                      params=getattr(scenario, scenario.method), inspector=inspector, goals_input=goals_input,
+                      diagram=station.diagram, scene_graph=station.scene_graph)
         if scenario.method == "t_apf":
             law = TApfController(**common)
         elif scenario.method == "vp_apf":

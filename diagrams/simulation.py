@@ -215,11 +215,6 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True,
         visualizer = add_replay(builder, station, scenario, meshcat)
     sim = assemble(builder, station, scenario, controller, visualizer)
     refuse_overlapping_start(sim)
-    if hasattr(controller, "check_backend"):
-        try:
-            controller.check_backend(sim.diagram, station.scene_graph)
-        except ValueError as e:
-            raise ScenarioError(str(e)) from None
     return sim
 
 

@@ -83,10 +83,14 @@ class ApfLawBase(LeafSystem):
         goals_input: declare the `goals` input port (moving goals); without it the goals are `goals`.
         memory: a subclass's own discrete entries after the telemetry, their initial values
             (vp_apf_plus's plan_status).
+        diagram, scene_graph: a built Diagram holding `plant` and its SceneGraph (the station's), on
+            which the compiled path's capsule distances are checked against SceneGraph's when the law
+            is built; without them only the chains' kinematics are checked against the plant.
     """
 
     def __init__(self, *, plant, arms, goals, safety_distance, influence_distance, control_period,
-                 goal_tolerance, q0, backend: str = "auto", inspector, goals_input: bool = False, memory=None):
+                 goal_tolerance, q0, backend: str = "auto", inspector, goals_input: bool = False, memory=None,
+                 diagram=None, scene_graph=None):
         super().__init__()
         self._plant = plant
         self._arms = tuple(arms)
@@ -121,6 +125,8 @@ class ApfLawBase(LeafSystem):
         self._chains = None
         self._fallback_chains = None  # the SceneGraph path's stand-in where SceneGraph's query throws
         self._bind_geometry(inspector)
+        if diagram is not None:
+            self._check_against_scene_graph(diagram, scene_graph)
 
         self._state_port = self.DeclareVectorInputPort("estimated_state", self._nq + self._nv)
         self._query_port = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
@@ -242,10 +248,11 @@ class ApfLawBase(LeafSystem):
         if chains is not None and self._backend_wanted != "scene_graph":
             self._chains, self._chain_arrays, self.backend = chains, chains.arrays, "compiled"
 
-    def check_backend(self, diagram, scene_graph) -> None:
-        """On the built diagram: the compiled chains' capsule distances against SceneGraph's (1e-3 m),
-        whether they drive the law or only stand in for a failed SceneGraph query; `auto` falls back
-        to the SceneGraph path (and says why) where they disagree, and the stand-in is dropped."""
+    def _check_against_scene_graph(self, diagram, scene_graph) -> None:
+        """When the law is built, on `diagram` (built, holding the plant and `scene_graph`): the compiled
+        chains' capsule distances against SceneGraph's (1e-3 m), whether they drive the law or only
+        stand in for a failed SceneGraph query; `auto` takes the SceneGraph path (and says why) where
+        they disagree, and the stand-in is dropped."""
         if self._fallback_chains is None:
             return
         try:

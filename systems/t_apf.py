@@ -19,12 +19,12 @@ class TApfController(ApfLawBase):
     """
 
     def __init__(self, *, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: TApfParams, inspector, goals_input: bool = False):
+                 params: TApfParams, inspector, goals_input: bool = False, diagram=None, scene_graph=None):
         params.validate()
         super().__init__(plant=plant, arms=arms, goals=goals, safety_distance=safety_distance,
                          influence_distance=params.p1, control_period=control_period,
                          goal_tolerance=goal_tolerance, q0=q0, backend=params.backend, inspector=inspector,
-                         goals_input=goals_input)
+                         goals_input=goals_input, diagram=diagram, scene_graph=scene_graph)
         # Eq 9–14 (kernels.t_apf.t_apf_law):
         self._set_law(T_APF, TApfRecord(zeta=params.zeta, eta=params.eta, p1=params.p1, gain=params.transpose_gain,
                                         floor=params.clearance_floor, band=params.pair_band, d=self._d,

@@ -39,12 +39,13 @@ class VpApfController(ApfLawBase):
     """
 
     def __init__(self, *, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: VpApfParams, seed: int = 0, inspector, goals_input: bool = False, memory=None):
+                 params: VpApfParams, seed: int = 0, inspector, goals_input: bool = False, memory=None,
+                 diagram=None, scene_graph=None):
         params.validate()
         super().__init__(plant=plant, arms=arms, goals=goals, safety_distance=safety_distance,
                          influence_distance=params.p1, control_period=control_period,
                          goal_tolerance=goal_tolerance, q0=q0, backend=params.backend, inspector=inspector,
-                         goals_input=goals_input, memory=memory)
+                         goals_input=goals_input, memory=memory, diagram=diagram, scene_graph=scene_graph)
         self._P = params
         self._seed = int(seed)  # Algorithm 1's draws (and vp_apf_plus's plans) are made from it
         self._set_law(VP_APF, self._record(params), seed=seed)

@@ -93,7 +93,8 @@ class VpApfPlusController(VpApfController):
     """
 
     def __init__(self, *, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
-                 params: VpApfPlusParams, seed: int = 0, planner=None, inspector, goals_input: bool = False):
+                 params: VpApfPlusParams, seed: int = 0, planner=None, inspector, goals_input: bool = False,
+                 diagram=None, scene_graph=None):
         params.validate()
         n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
                          for a in arms for b in a.body_indices)
@@ -101,7 +102,8 @@ class VpApfPlusController(VpApfController):
         memory[[YIELDING, YIELDED]] = -1.0
         super().__init__(plant=plant, arms=arms, goals=goals, safety_distance=safety_distance,
                          control_period=control_period, goal_tolerance=goal_tolerance, q0=q0, params=params,
-                         seed=seed, inspector=inspector, goals_input=goals_input, memory=memory)
+                         seed=seed, inspector=inspector, goals_input=goals_input, memory=memory, diagram=diagram,
+                         scene_graph=scene_graph)
         # A witness is on the end-effector's link when every joint of its arm moves it (the link
         # the end-effector frame is welded to).
         mask = self._mask
