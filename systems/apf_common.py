@@ -51,7 +51,7 @@ from pydrake.systems.primitives import Demultiplexer
 from systems import kernels
 from systems.kernels import layout
 from systems.kernels.layout import (MODE_DISTURBED, MODE_FREE, MODE_REACHED, MODE_REPULSING,  # noqa: F401
-                                    TELEMETRY, LawKernels, pack_law_tables)
+                                    TELEMETRY, Geometry, LawKernels, pack_law_tables)
 from systems.serial_chain import NotRepresentable, check_against_scene_graph, read_serial_chains
 
 # The telemetry's columns and the modes: the layout the kernels write (`kernels.layout`).
@@ -290,9 +290,9 @@ class ApfLawBase(LeafSystem):
                 self._kernels.update(state, *inputs, x, floats, ints, 0)
             else:
                 m, nv = 0, self._nv
-                geometry = (np.zeros((2, 3)), np.zeros((2, 6, nv)), np.zeros(m), np.zeros((m, 3)), np.zeros((m, 3)),
-                            np.zeros((m, 3)), np.zeros(m, np.int64), np.zeros(m, np.int64))
-                self._kernels.step(state, *inputs, *geometry, x, floats, ints, 0)
+                geometry = Geometry(np.zeros((2, 3)), np.zeros((2, 6, nv)), np.zeros(m), np.zeros((m, 3)),
+                                    np.zeros((m, 3)), np.zeros((m, 3)), np.zeros(m, np.int64), np.zeros(m, np.int64))
+                self._kernels.step(state, *inputs, geometry, x, floats, ints, 0)
 
     def _initial_inputs(self) -> tuple:
         """`_inputs` without a context: the law's inputs at its construction."""
@@ -316,11 +316,11 @@ class ApfLawBase(LeafSystem):
             self._kernels.update(state, *inputs, x, floats, ints, step)
         else:
             geometry = self.step_geometry(context, state[:self._nq], x)
-            self._kernels.step(state, *inputs, *geometry, x, floats, ints, step)
+            self._kernels.step(state, *inputs, geometry, x, floats, ints, step)
         x[self._update_time] = (time.perf_counter() - t0) * 1e6
 
     def step_geometry(self, context, q, x):
-        """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of this step (kernels docstring), on the
+        """This step's `Geometry` (p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r), on the
         SceneGraph path. Where SceneGraph's query throws (touching capsules in one plane, Drake issue
         18704), the step's geometry is Section 3.1's (the compiled chains) and `distance_fallback`
         (in the law's state x) is 1."""
@@ -369,7 +369,7 @@ class ApfLawBase(LeafSystem):
         m = len(dist)
         dist, n_l, p_l = np.array(dist, dtype=float), np.array(n_l, dtype=float).reshape(m, 3), np.array(p_l).reshape(m, 3)
         p_r = p_l - dist[:, None] * n_l  # p_left = p_right + distance · n̂
-        return (p_E, J_E, dist, n_l, p_l, p_r, np.array(row_l, dtype=np.int64), np.array(row_r, dtype=np.int64))
+        return Geometry(p_E, J_E, dist, n_l, p_l, p_r, np.array(row_l, dtype=np.int64), np.array(row_r, dtype=np.int64))
 
     def touching_normal(self, query, pair) -> np.ndarray:
         """Touching shapes give a NaN normal: use the line between the geometries' origins (B to A)."""

@@ -68,7 +68,7 @@ class SerialChains:
         object.__setattr__(self, "arrays", (floats, ints))
 
     def geometry(self, q, max_distance: float):
-        """(p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r) of configuration q (kernels docstring)."""
+        """The `kernels.layout.Geometry` of configuration q (p_E, J_E and the capsule pairs within max_distance)."""
         return chain_kernels.serial_chain_geometry(q, self.arrays, max_distance)
 
 

@@ -8,7 +8,10 @@ import math
 
 import numpy as np
 
+from typing import NamedTuple
+
 from systems.kernels import jit
+from systems.kernels.layout import Geometry
 from systems.kernels.segment import capsule_pairs
 
 
@@ -88,10 +91,31 @@ def capsule_ends(X_WG, half_length, ends):
         ends[1, c] = X_WG[c, 3] + half_length * X_WG[c, 2]
 
 
+class ChainTables(NamedTuple):
+    """`SerialChains`' arrays inside compiled code (views of its two packed buffers; the fields are
+    documented there)."""
+    parent: np.ndarray
+    q_index: np.ndarray
+    v_index: np.ndarray
+    X_PF: np.ndarray
+    X_MC: np.ndarray
+    axis: np.ndarray
+    ancestors: np.ndarray
+    ee_element: np.ndarray
+    p_BE: np.ndarray
+    cap_element: np.ndarray
+    cap_row: np.ndarray
+    X_BG: np.ndarray
+    radius: np.ndarray
+    half_length: np.ndarray
+    n_left: int
+    nv: int
+
+
 @jit
 def chain_tables(floats, ints):
-    """`SerialChains`' named arrays, as views of its two packed buffers (`SerialChains.arrays`, in
-    the order of its fields)."""
+    """`ChainTables` from `SerialChains.arrays`' two packed buffers (views, in the order of its
+    fields)."""
     ne, nc, n_left, nv = ints[0], ints[1], ints[2], ints[3]
     i = 4
     parent, q_index, v_index = ints[i:i + ne], ints[i + ne:i + 2 * ne], ints[i + 2 * ne:i + 3 * ne]
@@ -109,23 +133,22 @@ def chain_tables(floats, ints):
     j += 3 * ne + 6
     X_BG = floats[j:j + 16 * nc].reshape((nc, 4, 4))
     radius, half_length = floats[j + 16 * nc:j + 17 * nc], floats[j + 17 * nc:j + 18 * nc]
-    return (parent, q_index, v_index, X_PF, X_MC, axis, ancestors, ee_element, p_BE, cap_element, cap_row, X_BG,
-            radius, half_length, n_left, nv)
+    return ChainTables(parent, q_index, v_index, X_PF, X_MC, axis, ancestors, ee_element, p_BE, cap_element, cap_row,
+                       X_BG, radius, half_length, n_left, nv)
 
 
 @jit
 def serial_chain_geometry(q, chain, max_distance):
-    """The compiled path's geometry of one step (the package docstring): p_E, J_E and the capsule
-    pairs within max_distance, with their geometry rows; `chain` is `SerialChains.arrays`."""
-    (parent, q_index, v_index, X_PF, X_MC, axis, ancestors, ee_element, p_BE, cap_element, cap_row, X_BG, radius,
-     half_length, n_left, nv) = chain_tables(chain[0], chain[1])
-    ne, nc = len(parent), len(cap_element)
+    """The compiled path's `Geometry` of one step: p_E, J_E and the capsule pairs within
+    max_distance, with their geometry rows; `chain` is `SerialChains.arrays`."""
+    c = chain_tables(chain[0], chain[1])
+    ne, nc = len(c.parent), len(c.cap_element)
     X_WB, a_W, o_W = np.zeros((ne, 4, 4)), np.zeros((ne, 3)), np.zeros((ne, 3))
-    chain_kinematics(q, parent, q_index, X_PF, X_MC, axis, X_WB, a_W, o_W)
-    p_E, J_E = end_effector_jacobians(X_WB, a_W, o_W, v_index, ancestors, ee_element, p_BE, nv)
+    chain_kinematics(q, c.parent, c.q_index, c.X_PF, c.X_MC, c.axis, X_WB, a_W, o_W)
+    p_E, J_E = end_effector_jacobians(X_WB, a_W, o_W, c.v_index, c.ancestors, c.ee_element, c.p_BE, c.nv)
     ends, X = np.zeros((nc, 2, 3)), np.empty((4, 4))
     for i in range(nc):
-        compose_into(X, X_WB[cap_element[i]], X_BG[i])
-        capsule_ends(X, half_length[i], ends[i])
-    dist, n_l, p_l, p_r, left, right = capsule_pairs(ends, radius, half_length, n_left, max_distance)
-    return p_E, J_E, dist, n_l, p_l, p_r, cap_row[left], cap_row[right]
+        compose_into(X, X_WB[c.cap_element[i]], c.X_BG[i])
+        capsule_ends(X, c.half_length[i], ends[i])
+    dist, n_l, p_l, p_r, left, right = capsule_pairs(ends, c.radius, c.half_length, c.n_left, max_distance)
+    return Geometry(p_E, J_E, dist, n_l, p_l, p_r, c.cap_row[left], c.cap_row[right])

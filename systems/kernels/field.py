@@ -80,28 +80,28 @@ def witness_jacobian_into(J, J_E, p_E, k, p, mask_row):
 
 
 @jit
-def pair_repulsions(p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, keep, weights, c_left, c_right, d, floor,
-                    p1):
+def pair_repulsions(g, mask, keep, weights, c_left, c_right, d, floor, p1):
     """The repulsion at every repelling pair (Eq 12 / Eq 19–20), the one per-pair loop of all laws:
-    for kept pair t (`select_pairs`), row t is its left witness and row m + t its right one, with
+    for kept pair t of the step's `Geometry` g (`select_pairs`), row t is its left witness and row m + t
+    its right one, with
          J_w[r]  the witness's translational Jacobian (`witness_jacobian_into`),
          s[r]    the repulsion's magnitude, from that arm's coefficients (c1, c2) = c_left / c_right,
          V_w[r]  s n̂ at the left witness, −s n̂ at the right one (each arm pushed from the other).
     Returns (J_w, V_w, s, closest): closest the first kept pair at the smallest distance (−1: none)."""
-    m, nv = len(keep), J_E.shape[2]
+    m, nv = len(keep), g.J_E.shape[2]
     J_w, V_w, s = np.zeros((2 * m, 3, nv)), np.zeros((2 * m, 3)), np.zeros(2 * m)
     closest = -1
-    d_min = dist.min() if len(dist) else math.inf
+    d_min = g.dist.min() if len(g.dist) else math.inf
     for t in range(m):
         i = keep[t]
-        if closest < 0 and dist[i] == d_min:
+        if closest < 0 and g.dist[i] == d_min:
             closest = t
-        s[t] = repulsion_magnitude(dist[i] - d, weights[t], c_left[0], c_left[1], floor, p1)
-        s[m + t] = repulsion_magnitude(dist[i] - d, weights[t], c_right[0], c_right[1], floor, p1)
-        witness_jacobian_into(J_w[t], J_E, p_E, 0, p_l[i], mask[row_l[i]])
-        witness_jacobian_into(J_w[m + t], J_E, p_E, 1, p_r[i], mask[row_r[i]])
+        s[t] = repulsion_magnitude(g.dist[i] - d, weights[t], c_left[0], c_left[1], floor, p1)
+        s[m + t] = repulsion_magnitude(g.dist[i] - d, weights[t], c_right[0], c_right[1], floor, p1)
+        witness_jacobian_into(J_w[t], g.J_E, g.p_E, 0, g.p_l[i], mask[g.row_l[i]])
+        witness_jacobian_into(J_w[m + t], g.J_E, g.p_E, 1, g.p_r[i], mask[g.row_r[i]])
         for c in range(3):
-            V_w[t, c], V_w[m + t, c] = s[t] * n_l[i, c], -s[m + t] * n_l[i, c]
+            V_w[t, c], V_w[m + t, c] = s[t] * g.n_l[i, c], -s[m + t] * g.n_l[i, c]
     return J_w, V_w, s, closest
 
 

@@ -170,12 +170,24 @@ def law_tables(floats, ints):
                      ints[i[6]:i[7]].reshape((2, 3)))
 
 
+class Geometry(NamedTuple):
+    """One step's geometry, what every law reads (the package docstring), from either backend."""
+    p_E: np.ndarray    # (2, 3) both end-effector positions in the world
+    J_E: np.ndarray    # (2, 6, nv) their spatial Jacobians [J_ω; J_v]
+    dist: np.ndarray   # (m,) every left-right pair within d + p1: its signed distance,
+    n_l: np.ndarray    # (m, 3) the unit normal from the right witness to the left one,
+    p_l: np.ndarray    # (m, 3) the left witness,
+    p_r: np.ndarray    # (m, 3) the right witness,
+    row_l: np.ndarray  # (m,) the left geometry's row (which joints move it: the tables' mask),
+    row_r: np.ndarray  # (m,) and the right one's
+
+
 class LawKernels(NamedTuple):
     """A law's two compiled entries, both `(state, input, ..., x, floats, ints, step)` with x the
     law's whole discrete state (written in place), (floats, ints) its `pack_law_tables` and step the
     control step's index (Algorithm 1's draw); `input` is the goals (2, 3), or vp_apf_plus's plan:
-      step(state, input, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, step)
-          the law on a step's geometry, either path's;
+      step(state, input, geometry, x, floats, ints, step)
+          the law on a step's `Geometry`, either path's;
       update(state, input, x, floats, ints, step)
           the compiled path's one call per step: the serial chains' geometry, then `step`.
     Both return the arms that Algorithm 1 disturbed (bit k: arm k)."""

@@ -149,14 +149,16 @@ def velocity_damper(qd, G, bound, passes):
 
 
 @jit
-def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, on_ee,
-                    W, E, T, D, targets, plan_flags, mem_old, mem, P, limits, seed, first_three, step, tel):
+def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, P, limits, seed,
+                    first_three, step, tel):
     """One update of `vp_apf_plus` (systems/vp_apf_plus.py's docstring gives the equations).
 
-    plan_flags = (goal posture found, yielding arm or −1, conflict); P is a `VpApfPlusRecord`.
+    g is the step's `Geometry`; plan_flags = (goal posture found, yielding arm or −1, conflict); P is a
+    `VpApfPlusRecord`.
     Algorithm 1's disturbance (for an arm whose path is done, away from its target and slower than
     stall_speed) is drawn for this control step and added before the velocity damper. Returns
     (q̇, the disturbed arms as bits)."""
+    p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = g
     has_posture, yielding, conflict = plan_flags[0] > 0, plan_flags[1], plan_flags[2] > 0
     null_space = P.null_space > 0.0
     nv = J_E.shape[2]
@@ -179,8 +181,7 @@ def vp_apf_plus_law(q, q_des, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask,
         d_min, keep, weights = select_pairs(dist, P.band)
         c_left = goal_distance_coefficients(en[0], P.eta, P.n, P.cap)          # Eq 15–17, 20
         c_right = goal_distance_coefficients(en[1], P.eta, P.n, P.cap)
-    J_w, V_w, s, closest = pair_repulsions(p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, mask, keep, weights,
-                                           c_left, c_right, P.d, P.floor, P.p1)  # Eq 19–20
+    J_w, V_w, s, closest = pair_repulsions(g, mask, keep, weights, c_left, c_right, P.d, P.floor, P.p1)  # Eq 19–20
     m = len(keep)
     beta = np.zeros(2 * m)
     axes_old = mem_old[MEMORY:].reshape(-1, 3)
@@ -267,7 +268,7 @@ def plan_tables(plan):
 
 
 @jit
-def vp_apf_plus_step(state, plan, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x, floats, ints, step):
+def vp_apf_plus_step(state, plan, geometry, x, floats, ints, step):
     """`vp_apf_plus_law` and the command on a step's geometry. x's memory holds its current values on
     entry (Drake's discrete update starts from a copy of the state) and its next ones on return;
     `plan` is `Plan.table` (`pack_plan`). Returns the disturbed arms (bit k: arm k)."""
@@ -275,8 +276,7 @@ def vp_apf_plus_step(state, plan, p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r, x
     desired, tel, mem = state_parts(x, tables.limits.nq)
     W, E, T, D, targets, plan_flags = plan_tables(plan)
     nq = tables.limits.nq
-    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r,
-                                  tables.mask, tables.on_ee, W, E, T, D, targets, plan_flags, mem.copy(), mem,
+    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], geometry, tables.mask, tables.on_ee, W, E, T, D, targets, plan_flags, mem.copy(), mem,
                                   read_vp_apf_plus(tables.prm), tables.limits, tables.seed, tables.first_three,
                                   step, tel)
     command(desired, qd, tables.limits)
@@ -288,7 +288,7 @@ def vp_apf_plus_update(state, plan, x, floats, ints, step):
     """The compiled path's vp_apf_plus update: the serial chains' geometry, then `vp_apf_plus_step`."""
     tables = law_tables(floats, ints)
     geometry = serial_chain_geometry(state[:tables.limits.nq], tables.chain, tables.max_distance)
-    return vp_apf_plus_step(state, plan, *geometry, x, floats, ints, step)
+    return vp_apf_plus_step(state, plan, geometry, x, floats, ints, step)
 
 
 VP_APF_PLUS = LawKernels(vp_apf_plus_step, vp_apf_plus_update)
