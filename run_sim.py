@@ -220,14 +220,20 @@ def run_single(args) -> int:
     _writable(args.json, "--json")
     _writable(args.plots, "--plots", folder=True)
     _writable(args.record, "--record")
-    from diagrams.simulation import build_simulation
+    from diagrams.simulation import run
     meshcat = None
     if args.meshcat or args.record:
         meshcat = _replay_meshcat(live=args.meshcat)
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    sim = build_simulation(sc, meshcat=meshcat)
-    metrics = sim.run()
+    plots = []
+
+    def plot(sim, metrics):
+        if args.plots:
+            from diagrams.plots import plot_single
+            plots.extend(plot_single(sim, args.plots))
+        return metrics
+    metrics = run(sc, meshcat=meshcat, then=plot)
     if any(metrics["distance_fallbacks"].values()):
         counts = ", ".join(f"{n} in the {k.replace('_', ' ')}" for k, n in metrics["distance_fallbacks"].items() if n)
         print(f"note: SceneGraph's signed distance failed ({counts}: touching capsules in one plane); Section "
@@ -235,10 +241,8 @@ def run_single(args) -> int:
     if args.json:
         _write_json(args.json, metrics)
     print(json.dumps(metrics, indent=2) if args.format == "json" else summary(metrics, args.json))
-    if args.plots:
-        from diagrams.plots import plot_single
-        for f in plot_single(sim, args.plots):
-            print(f"wrote {f}")
+    for f in plots:
+        print(f"wrote {f}")
     if args.record:
         args.record.parent.mkdir(parents=True, exist_ok=True)
         args.record.write_text(meshcat.StaticHtml())
@@ -277,7 +281,7 @@ def markdown_table(rows, columns=COLUMNS) -> str:
 def run_compare(args) -> int:
     """Every method on one scenario: Table 2 in our terms and Figures 7, 9, 10, 11, 14."""
     from diagrams.plots import plot_compare, trace
-    from diagrams.simulation import build_simulation
+    from diagrams.simulation import run
     base = _scenario(args)
     _writable(args.json, "--json")
     _writable(args.plots or Path("out"), "--plots", folder=True)
@@ -292,10 +296,11 @@ def run_compare(args) -> int:
             sc = _scenario(args)
             sc.method = method
             meshcat = _replay_meshcat() if args.record else None
-            sim = build_simulation(sc, meshcat=meshcat)
-            rows.append(sim.run())
-            traces[method] = trace(sim)
-            sim.close()
+
+            def keep_trace(sim, metrics, method=method):
+                traces[method] = trace(sim)
+                return metrics
+            rows.append(run(sc, meshcat=meshcat, then=keep_trace))
             if meshcat is not None:
                 replays.append(args.record / f"{method}.html")
                 replays[-1].write_text(meshcat.StaticHtml())

@@ -222,7 +222,7 @@ def run_task(job) -> list[dict]:
     reason, is recorded with its error (`error`) instead of its metrics; the other runs go on."""
     global _SAMPLER
     import logging
-    from diagrams.simulation import build_simulation
+    from diagrams.simulation import run
     # A worker prints no Drake warning: the table counts what they report (errors, QP fails), and
     # bench's output is the table (the "QP failed" warning is filtered in every process, diffik_qp.py).
     logging.getLogger("drake").setLevel(logging.ERROR)
@@ -237,8 +237,8 @@ def run_task(job) -> list[dict]:
     out = []
     for method in methods:
         try:
-            with build_simulation(task_scenario(base, task, method), check_reach=method == "quintic") as sim:
-                out.append(_record(sim, sim.run(), task))  # then the diagram is freed (Simulation.close)
+            out.append(run(task_scenario(base, task, method), check_reach=method == "quintic",
+                           then=lambda sim, metrics: _record(sim, metrics, task)))  # then the diagram is freed
         except Exception as e:
             out.append({"family": family, "index": index, "method": method, "error": _error_text(e)})
     rss = worker_rss_mib()

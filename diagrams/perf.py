@@ -46,7 +46,7 @@ RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
 
 
 def _one(name: str, run: str, duration: float | None = None, recorded=None) -> dict:
-    from diagrams.simulation import build_replay, build_simulation
+    from diagrams.simulation import build_replay, run
     sc = load_scenario(name)
     if run == REPLAY:
         with build_replay(sc, *recorded) as sim:
@@ -58,8 +58,7 @@ def _one(name: str, run: str, duration: float | None = None, recorded=None) -> d
     sc.method = method
     if field is not None:
         setattr(sc.vp_apf, field, value)
-    with build_simulation(sc) as sim:
-        return sim.run(duration)
+    return run(sc, duration=duration)
 
 
 def _build_floor(sc, times, desired):
@@ -110,13 +109,14 @@ def _stats(xs) -> dict:
 
 def _record_vp_apf(scenario: str):
     """(times, desired states) of one vp_apf run: the motion `replay[vp_apf]` repeats."""
-    from diagrams.simulation import build_simulation
+    from diagrams.simulation import run
     sc = load_scenario(scenario)
     sc.method = "vp_apf"
-    sim = build_simulation(sc)
-    sim.run()
-    log = sim.logs()["desired"]
-    return log.sample_times(), log.data()
+
+    def desired(sim, metrics):
+        log = sim.logs()["desired"]
+        return np.array(log.sample_times()), np.array(log.data())
+    return run(sc, then=desired)
 
 
 def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) -> dict:

@@ -218,6 +218,16 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True,
     return sim
 
 
+def run(scenario: Scenario, *, meshcat=None, duration: float | None = None, check_reach: bool = True, then=None):
+    """Build `scenario`'s diagram (`build_simulation`), simulate it and return the run's metrics: the
+    one way a run is made (the command line's run and compare, the bench and perf call it). `then(sim,
+    metrics)`, where given, is called with the finished Simulation before its diagram is freed (the
+    caller's plots, traces or records) and `run` returns what it returns instead."""
+    with build_simulation(scenario, meshcat=meshcat, check_reach=check_reach) as sim:
+        metrics = sim.run(duration)
+        return metrics if then is None else then(sim, metrics)
+
+
 def refuse_overlapping_start(sim: "Simulation") -> None:
     """A start with the arms' geometries overlapping (SceneGraph's signed distance below 0) is refused
     before the run, naming the deepest pair: the plant would push the links apart with contact forces
