@@ -1,5 +1,5 @@
-"""Every built-in scenario with every method: a short smoke run, then the issue's acceptance checks on
-full runs (these are what the README's comparison tables report)."""
+"""Every built-in scenario with every method: a short smoke run, then the acceptance checks on
+full runs (what the comparison tables of docs/results.md report)."""
 
 import pytest
 import unittest

@@ -111,7 +111,7 @@ class TestJointLimits(unittest.TestCase):
     def test_no_free_joint_is_pushed_into_its_limit(self):
         # Random arms (both end-effector tasks, the goal posture term, no witnesses), each with three
         # joints on a limit: the command must push none of them further in (a locked joint commands 0).
-        # One lock-and-resolve pass, as before 2026-12-17, leaves such a joint in some of these cases
+        # A single lock-and-resolve pass leaves such a joint in some of these cases
         # (then clamped by the command, freed, and clamped again: the limit cycle the iteration removes).
         rng = np.random.default_rng(7)
         nv, single_pass_pushed = 12, 0
