@@ -268,9 +268,11 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
             raise ValueError(f"{name} must be {_TAKES[kind]}, got {_shown(value)}")
 
 
-def _finite(name: str, xs, n: int) -> None:
-    if len(xs) != n:
+def _finite(name: str, xs, n: int | None) -> None:
+    if n is not None and len(xs) != n:
         raise ScenarioError(f"{name} needs {n} numbers, got {len(xs)}")
+    if not len(xs):
+        raise ScenarioError(f"{name} is empty")
     if not all(math.isfinite(float(x)) for x in xs):
         raise ScenarioError(f"{name} {list(xs)} is not finite")
 
@@ -300,7 +302,7 @@ def validate(s: Scenario) -> None:
     if s.method not in METHODS:
         raise ScenarioError(f"unknown method {s.method!r} (one of: {', '.join(METHODS)})")
     for name in ("q0_left", "q0_right", "goal_left", "goal_right"):
-        _finite(name, getattr(s, name), 6 if name.startswith("q0") else 3)
+        _finite(name, getattr(s, name), None if name.startswith("q0") else 3)  # q0: the arm's joints (station)
     for name in ("duration", "control_period", "goal_tolerance", "quintic_move_time"):
         _positive(name, getattr(s, name))
     _validate_drake_configs(s)

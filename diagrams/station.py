@@ -79,8 +79,8 @@ def arm_handles(plant, scenario: Scenario) -> tuple[ArmHandles, ArmHandles]:
         if not plant.HasFrameNamed(scenario.ee_frame, instance):
             raise ScenarioError(f"{side} arm has no end-effector frame {scenario.ee_frame!r}")
         joints = [plant.get_joint(j) for j in plant.GetJointIndices(instance) if plant.get_joint(j).num_velocities() == 1]
-        if len(joints) != 6:
-            raise ScenarioError(f"{side} arm has {len(joints)} single-DOF joints, expected 6")
+        if len(joints) < 3:  # Algorithm 1 disturbs joints 1–3
+            raise ScenarioError(f"{side} arm has {len(joints)} single-DOF joints; the laws need at least 3")
         arms.append(ArmHandles(
             name=side, instance=instance, ee_frame=plant.GetFrameByName(scenario.ee_frame, instance),
             q_indices=np.array([j.position_start() for j in joints]),
@@ -132,6 +132,8 @@ def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
     q0 = np.zeros(plant.num_positions())
     for arm, q in zip(arms, (scenario.q0_left, scenario.q0_right)):
         q = np.asarray(q, dtype=float)
+        if len(q) != len(arm.q_indices):
+            raise ScenarioError(f"q0_{arm.name} has {len(q)} angles, the {arm.name} arm has {len(arm.q_indices)} joints")
         outside = np.flatnonzero((q < arm.q_lower) | (q > arm.q_upper))
         if len(outside):
             j = int(outside[0])

@@ -52,16 +52,17 @@ class LinkInertia:
 
 @dataclass
 class ArmSpec:
-    """A 6-DOF serial arm: its D-H table, tool, capsules, limits and mass properties.
+    """A serial arm of n revolute joints (the paper's has 6): its D-H table, tool, capsules, limits and
+    mass properties.
 
     Args:
-        dh: six modified D-H rows, joint 1 first.
-        tool_length: distance [m] from frame 6 to the end-effector point E along x_6.
+        dh: n modified D-H rows, joint 1 first.
+        tool_length: distance [m] from frame n to the end-effector point E along x_n.
         capsule_radius: radius [m] of every link's collision capsule (Section 3.1, Figure 2).
         position_limit: |q_i| bound [rad] for every joint.
-        velocity_limits: [rad/s] per joint.
-        effort_limits: [N m] per joint.
-        links: mass properties of links 1..6 (link i is the body moved by joint i).
+        velocity_limits: [rad/s] per joint (n).
+        effort_limits: [N m] per joint (n).
+        links: mass properties of links 1..n (link i is the body moved by joint i).
     """
 
     dh: list[DHRow] = field(default_factory=list)
@@ -154,14 +155,14 @@ def dh_transform(row: DHRow, theta: float) -> np.ndarray:
 
 
 def forward_kinematics(arm: ArmSpec, q, X_RB: np.ndarray | None = None) -> list[np.ndarray]:
-    """Eq 2: poses of frames 1..6 and of the tool frame E (7 poses) in the robot frame.
+    """Eq 2: poses of frames 1..n and of the tool frame E (n + 1 poses) in the robot frame.
 
     Args:
         arm: the arm's D-H table and tool.
-        q: six joint angles [rad].
+        q: n joint angles [rad].
         X_RB: 4×4 base pose in the robot frame (identity if None).
     Returns:
-        [X_R1, ..., X_R6, X_RE] as 4×4 arrays.
+        [X_R1, ..., X_Rn, X_RE] as 4×4 arrays.
     """
     X = np.eye(4) if X_RB is None else np.asarray(X_RB, dtype=float)
     poses = []
@@ -173,12 +174,12 @@ def forward_kinematics(arm: ArmSpec, q, X_RB: np.ndarray | None = None) -> list[
 
 
 def link_segment(arm: ArmSpec, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """End points, in link i's own frame (i = 1..6), of the segment that link i spans.
+    """End points, in link i's own frame (i = 1..n), of the segment that link i spans.
 
-    Link i runs from frame i's origin to frame i+1's origin (the tool point for link 6). With the
+    Link i runs from frame i's origin to frame i+1's origin (the tool point for link n). With the
     modified convention that vector does not depend on θ_{i+1}: (a_i, −sin α_i d_{i+1}, cos α_i d_{i+1}).
     """
-    if i == 6:
+    if i == len(arm.dh):
         return np.zeros(3), np.array([arm.tool_length, 0.0, 0.0])
     nxt = arm.dh[i]
     return np.zeros(3), np.array([nxt.a, -np.sin(nxt.alpha) * nxt.d, np.cos(nxt.alpha) * nxt.d])

@@ -107,7 +107,7 @@ class VpApfPlusController(VpApfController):
         # A witness is on the end-effector's link when every joint of its arm moves it (the link
         # the end-effector frame is welded to).
         mask = self._mask
-        self._on_ee = np.array([True, True] + [mask[r].sum() >= len(self._arms[0].v_indices)
+        self._on_ee = np.array([True, True] + [mask[r].sum() >= len(self._arms[0 if self._is_left[r] else 1].v_indices)
                                                 for r in range(2, len(mask))], dtype=bool)
         self._P = params
         self._planner = planner

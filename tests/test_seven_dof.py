@@ -1,0 +1,79 @@
+"""Arms of seven joints: a pair generated from a D-H table with a seventh (wrist) joint runs every
+avoiding method on the compiled path; a start that does not match the arm's joints is one line."""
+
+import json
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from models.dh import DHRow, DualArmSpec, LinkInertia, paper_arm
+from models.generate import write_package
+from tests.in_process import run_main
+
+TASK = """description: seven
+robot: dual_arm.dmd.yaml
+ee_frame: link8
+q0_left: [0, 0, 0, 0, 0, 0, 0]
+q0_right: [0, 0, 0, 0, 0, 0, 0]
+goal_left: [0.5, 0.35, -0.3]
+goal_right: [0.5, -0.35, -0.3]
+safety_distance: 0.1
+duration: 4.0
+"""
+
+
+def seven_dof_pair(folder: Path) -> Path:
+    """The paper's arm with a seventh joint (a zero-length wrist roll) before its tool, both sides."""
+    arm = paper_arm()
+    arm.dh.append(DHRow(-np.pi / 2, 0.0, 0.0))
+    arm.links.append(LinkInertia(0.5, None, [0.002, 0.002, 0.002]))
+    arm.velocity_limits = arm.velocity_limits + [2.0]
+    arm.effort_limits = arm.effort_limits + [50.0]
+    write_package(folder, DualArmSpec(arm=arm), package="seven_dof_pair")
+    (folder / "task.yaml").write_text(TASK)
+    return folder / "task.yaml"
+
+
+class TestSevenJoints(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.task = seven_dof_pair(Path(cls.tmp.name))
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def run_method(self, method, *extra):
+        rc, out, err = run_main("run", "--scenario-file", str(self.task), "--method", method, "--format", "json", *extra)
+        self.assertEqual(rc, 0, err)
+        return json.loads(out)
+
+    @pytest.mark.slow
+    def test_every_avoiding_method_runs_and_vp_apf_plus_reaches(self):
+        for method in ("t_apf", "vp_apf", "vp_apf_plus", "diffik_qp"):
+            with self.subTest(method):
+                m = self.run_method(method)
+                self.assertFalse(m["collided"])
+                self.assertTrue(all(np.isfinite(v) for v in m["goal_error_m"].values()))
+                if method != "diffik_qp":
+                    self.assertEqual(m["backend"], "compiled")  # seven joints, capsules: the compiled path
+                    self.assertFalse(m["safety_violated"])
+                if method == "vp_apf_plus":  # a free task: both goals, well inside the run
+                    self.assertTrue(m["reached"]["left"] and m["reached"]["right"], m["goal_error_m"])
+                    self.assertLess(max(m["time_to_goal_s"].values()), 3.0)
+
+    def test_a_start_of_the_wrong_length_is_one_line(self):
+        text = self.task.read_text().replace("q0_left: [0, 0, 0, 0, 0, 0, 0]", "q0_left: [0, 0, 0, 0, 0, 0]")
+        bad = self.task.with_name("six_angles.yaml")
+        bad.write_text(text)
+        rc, _, err = run_main("run", "--scenario-file", str(bad), "--duration", "0.05")
+        self.assertEqual(rc, 2, err)
+        self.assertEqual(err.strip(), "error: q0_left has 6 angles, the left arm has 7 joints")
+
+
+if __name__ == "__main__":
+    unittest.main()
