@@ -105,10 +105,32 @@ def filter_all_but_inter_arm_pairs(plant, scene_graph, arms) -> None:
         manager.Apply(CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(bodies)))
 
 
+def add_missing_actuators(plant, scenario: Scenario) -> None:
+    """Give every single-DOF joint of the two arms that has no actuator one of its own (most URDFs
+    have no `<transmission>`, and Drake adds actuators only for those), before the plant is
+    finalized. Its effort limit is infinite: the URDF's `<limit effort>` reaches Drake through the
+    transmission's actuator only."""
+    import math
+
+    from pydrake.multibody.tree import JointActuatorIndex
+    # (GetJointActuatorIndices answers only once the plant is finalized: every actuator is read here.)
+    actuated = {int(plant.get_joint_actuator(JointActuatorIndex(a)).joint().index()) for a in range(plant.num_actuators())}
+    for model in (scenario.left_model, scenario.right_model):
+        if not plant.HasModelInstanceNamed(model):
+            continue  # arm_handles names the missing instance
+        instance = plant.GetModelInstanceByName(model)
+        for j in plant.GetJointIndices(instance):
+            joint = plant.get_joint(j)
+            if joint.num_velocities() == 1 and int(j) not in actuated:
+                plant.AddJointActuator(f"{joint.name()}_actuator", joint, math.inf)
+
+
 def load_dual_arm(plant, scene_graph, scenario: Scenario):
-    """Parse the robot, finalize the plant, apply the collision filters; returns the arm handles.
-    Every plant of the project (station, stand-alone, the QP peer's collision checker) is made here."""
+    """Parse the robot, add the arms' missing actuators, finalize the plant, apply the collision
+    filters; returns the arm handles. Every plant of the project (station, stand-alone, the QP peer's
+    collision checker) is made here."""
     add_robot(plant, scenario)
+    add_missing_actuators(plant, scenario)
     plant.Finalize()
     arms = arm_handles(plant, scenario)
     filter_all_but_inter_arm_pairs(plant, scene_graph, arms)

@@ -77,3 +77,31 @@ class TestSevenJoints(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestNoTransmissions(unittest.TestCase):
+    def test_a_urdf_without_transmissions_gets_its_actuators(self):
+        # Most URDFs have no <transmission>: the arms' joints get actuators of their own when loaded.
+        # On a run whose torques stay inside the generated limits, the same run as with them.
+        import re
+
+        from diagrams.scenario import load_scenario
+        text = (Path(__file__).resolve().parent.parent / "models" / "scenarios" / "crossing.yaml").read_text()
+        runs = {}
+        with tempfile.TemporaryDirectory() as d:
+            for name, strip in (("with", False), ("without", True)):
+                folder = Path(d) / name
+                write_package(folder, DualArmSpec(), package=f"pair_{name}")
+                if strip:
+                    urdf = folder / "arm.urdf"
+                    urdf.write_text(re.sub(r"\s*<transmission.*?</transmission>", "", urdf.read_text(), flags=re.S))
+                    self.assertNotIn("transmission", urdf.read_text())
+                (folder / "task.yaml").write_text(text + "robot: dual_arm.dmd.yaml\n")
+                self.assertTrue(load_scenario(path=folder / "task.yaml").robot.endswith("dual_arm.dmd.yaml"))
+                rc, out, err = run_main("run", "--scenario-file", str(folder / "task.yaml"), "--duration", "1.0",
+                                        "--format", "json")
+                self.assertEqual(rc, 0, err)
+                runs[name] = json.loads(out)
+        self.assertLess(runs["with"]["max_joint_torque_nm"], 100.0)  # inside every generated effort limit
+        for key in ("min_distance_m", "goal_error_m", "max_joint_torque_nm"):
+            self.assertEqual(runs["without"][key], runs["with"][key], key)
