@@ -120,6 +120,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "qp_failure_steps": (sim.controller.qp_failure_steps(sim.controller.GetMyContextFromRoot(
             sim.simulator.get_context())) if hasattr(sim.controller, "qp_failure_steps") else None),
         "backend": getattr(sim.controller, "backend", None),
+        "backend_reason": getattr(sim.controller, "backend_reason", None),
         **_law_summary(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),

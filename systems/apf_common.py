@@ -247,6 +247,7 @@ class ApfLawBase(LeafSystem):
         self._fallback_chains = chains
         if chains is not None and self._backend_wanted != "scene_graph":
             self._chains, self._chain_arrays, self.backend = chains, chains.arrays, "compiled"
+            self.backend_reason = chains.approximation or None
 
     def _check_against_scene_graph(self, diagram, scene_graph) -> None:
         """When the law is built, on `diagram` (built, holding the plant and `scene_graph`): the compiled

@@ -52,6 +52,8 @@ class SerialChains:
     half_length: np.ndarray
     n_left: int
     nv: int
+    inflation: np.ndarray = None  # (nc,) how far [m] the capsule may reach outside its shape (0: exact)
+    approximation: str = ""  # what stands in for what, where anything does (the law's backend_reason)
 
     arrays: tuple = field(init=False, repr=False)  # derived: the compiled kernels' `chain` argument
 
@@ -76,7 +78,7 @@ def read_serial_chains(plant, arms, inspector, row: dict, mask: np.ndarray) -> S
     """The chains and capsules of `arms` (checked against the plant, module docstring).
 
     Args: row: geometry id -> the law's row; mask: (rows, nv) the joints that move each row (Drake's)."""
-    from pydrake.geometry import Capsule
+    from pydrake.geometry import Capsule, Cylinder, Sphere
     world = plant.world_body().index()
     joint_of_child = {}
     for index in plant.GetJointIndices():
@@ -125,19 +127,28 @@ def read_serial_chains(plant, arms, inspector, row: dict, mask: np.ndarray) -> S
             ancestors[e, a] = True
             a = parent[a]
 
-    per_arm = ([], [])
+    per_arm, enclosed = ([], []), []
     body_to_arm = {b: k for k, a in enumerate(arms) for b in a.body_indices}
     for gid, r in row.items():
         body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
         shape = inspector.GetShape(gid)
-        if not isinstance(shape, Capsule):
+        # A capsule is exact, a sphere a capsule of no length, a cylinder its enclosing capsule (the
+        # caps reach its radius past its flat ends: conservative, never a larger distance).
+        if isinstance(shape, Capsule):
+            radius, half_length, inflation = shape.radius(), 0.5 * shape.length(), 0.0
+        elif isinstance(shape, Sphere):
+            radius, half_length, inflation = shape.radius(), 0.0, 0.0
+        elif isinstance(shape, Cylinder):
+            radius, half_length, inflation = shape.radius(), 0.5 * shape.length(), shape.radius()
+            enclosed.append(inspector.GetName(gid))
+        else:
             raise NotRepresentable(f"collision geometry {inspector.GetName(gid)!r} is a {type(shape).__name__}, "
-                                   "not a capsule")
+                                   "not a capsule, sphere or cylinder")
         if body.index() not in element_of_body:
             raise NotRepresentable(f"collision body {body.name()!r} is not on a chain to an end-effector")
         per_arm[body_to_arm[body.index()]].append(
-            (element_of_body[body.index()], r, inspector.GetPoseInFrame(gid).GetAsMatrix4(), shape.radius(),
-             0.5 * shape.length()))
+            (element_of_body[body.index()], r, inspector.GetPoseInFrame(gid).GetAsMatrix4(), radius, half_length,
+             inflation))
     caps = per_arm[0] + per_arm[1]
     as_int = lambda xs: np.array(xs, dtype=np.int64)  # noqa: E731
     chains = SerialChains(
@@ -146,7 +157,10 @@ def read_serial_chains(plant, arms, inspector, row: dict, mask: np.ndarray) -> S
         ee_element=as_int(ee_element), p_BE=np.array(p_BE), cap_element=as_int([c[0] for c in caps]),
         cap_row=as_int([c[1] for c in caps]), X_BG=np.array([c[2] for c in caps]).reshape(-1, 4, 4),
         radius=np.array([c[3] for c in caps], dtype=float), half_length=np.array([c[4] for c in caps], dtype=float),
-        n_left=len(per_arm[0]), nv=plant.num_velocities())
+        n_left=len(per_arm[0]), nv=plant.num_velocities(), inflation=np.array([c[5] for c in caps], dtype=float),
+        approximation=(f"{len(enclosed)} cylinders ({', '.join(enclosed[:3])}{', ...' if len(enclosed) > 3 else ''}) "
+                       "as their enclosing capsules: conservative, the law's distances are at most SceneGraph's"
+                       if enclosed else ""))
     _check_against_plant(chains, plant, arms, mask, element_of_body, inspector, row)
     return chains
 
@@ -193,8 +207,9 @@ def _check_against_plant(chains: SerialChains, plant, arms, mask, element_of_bod
 def check_against_scene_graph(chains: SerialChains, plant, scene_graph, diagram, arms, row: dict,
                               samples: int = 5) -> float:
     """Every capsule pair's distance against SceneGraph's signed distance, at `samples` random
-    configurations of a scratch context of the built diagram; returns the largest difference [m].
-    Raises NotRepresentable beyond SCENE_GRAPH_TOLERANCE."""
+    configurations of a scratch context of the built diagram; returns the largest difference [m]
+    beyond what the pair's enclosing capsules allow (ours may lie below SceneGraph's by their
+    `inflation`, never above). Raises NotRepresentable beyond SCENE_GRAPH_TOLERANCE."""
     root = diagram.CreateDefaultContext()
     plant_ctx = plant.GetMyMutableContextFromRoot(root)
     sg_ctx = scene_graph.GetMyContextFromRoot(root)
@@ -212,6 +227,7 @@ def check_against_scene_graph(chains: SerialChains, plant, scene_graph, diagram,
             continue  # FCL can fail on touching coplanar capsules; another sample will do
         _, _, dist, _, _, _, row_l, row_r = chains.geometry(q, math.inf)
         ours = {(int(a), int(b)): float(x) for a, b, x in zip(row_l, row_r, dist)}
+        slack = {int(r): float(i) for r, i in zip(chains.cap_row, chains.inflation)}
         for p in pairs:
             if p.id_A not in row or p.id_B not in row:
                 continue
@@ -219,7 +235,7 @@ def check_against_scene_graph(chains: SerialChains, plant, scene_graph, diagram,
             x = ours.get(key, ours.get(key[::-1]))
             if x is None:
                 continue
-            worst = max(worst, abs(x - p.distance))
+            worst = max(worst, x - p.distance, p.distance - x - slack[key[0]] - slack[key[1]])
     if worst > SCENE_GRAPH_TOLERANCE:
         raise NotRepresentable(f"capsule distances differ from SceneGraph's by {worst:.2e} m")
     return worst

@@ -1,5 +1,6 @@
-"""Arms of seven joints: a pair generated from a D-H table with a seventh (wrist) joint runs every
-avoiding method on the compiled path; a start that does not match the arm's joints is one line."""
+"""Robots other than the paper's: arms of seven joints (a pair generated from a D-H table with a
+seventh, wrist joint runs every avoiding method on the compiled path), a URDF without transmissions,
+cylinder collision shapes on the compiled path (as their enclosing capsules)."""
 
 import json
 import tempfile
@@ -105,3 +106,33 @@ class TestNoTransmissions(unittest.TestCase):
         self.assertLess(runs["with"]["max_joint_torque_nm"], 100.0)  # inside every generated effort limit
         for key in ("min_distance_m", "goal_error_m", "max_joint_torque_nm"):
             self.assertEqual(runs["without"][key], runs["with"][key], key)
+
+
+class TestCylinders(unittest.TestCase):
+    def test_cylinder_links_run_on_the_compiled_path_as_enclosing_capsules(self):
+        import re
+        text = (Path(__file__).resolve().parent.parent / "models" / "scenarios" / "crossing.yaml").read_text()
+        runs = {}
+        with tempfile.TemporaryDirectory() as d:
+            folder = Path(d)
+            write_package(folder, DualArmSpec(), package="cylinder_pair")
+            urdf = folder / "arm.urdf"
+            # Every collision capsule a cylinder of the same radius and length (visuals kept).
+            urdf.write_text(re.sub(r'(<collision name="[^"]*">[^\n]*?)<capsule ', r'\1<cylinder ', urdf.read_text()))
+            self.assertEqual(urdf.read_text().count("<cylinder "), 4)  # links 1, 3, 5, 6
+            for backend in ("auto", "scene_graph"):
+                (folder / f"{backend}.yaml").write_text(text + f"robot: dual_arm.dmd.yaml\nvp_apf: {{backend: {backend}}}\n")
+                rc, out, err = run_main("run", "--scenario-file", str(folder / f"{backend}.yaml"), "--duration", "3.0",
+                                        "--format", "json")
+                self.assertEqual(rc, 0, err)
+                runs[backend] = json.loads(out)
+        compiled, exact = runs["auto"], runs["scene_graph"]
+        self.assertEqual(compiled["backend"], "compiled")
+        self.assertIn("8 cylinders", compiled["backend_reason"])  # both arms' four
+        self.assertIn("conservative", compiled["backend_reason"])
+        self.assertEqual(exact["backend"], "scene_graph")
+        for m in (compiled, exact):  # the reported distances are SceneGraph's, of the cylinders
+            self.assertFalse(m["safety_violated"])
+            self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
+        # The enclosing capsules keep the cylinders at least as far apart as the exact shapes do.
+        self.assertGreaterEqual(compiled["min_distance_m"], exact["min_distance_m"] - 1e-3)
