@@ -11,7 +11,7 @@ import numpy as np
 from typing import NamedTuple
 
 from systems.kernels import jit
-from systems.kernels.layout import Geometry
+from systems.kernels.layout import Geometry, law_tables
 from systems.kernels.segment import capsule_pairs
 
 
@@ -152,3 +152,11 @@ def serial_chain_geometry(q, chain, max_distance):
         capsule_ends(X, c.half_length[i], ends[i])
     dist, n_l, p_l, p_r, left, right = capsule_pairs(ends, c.radius, c.half_length, c.n_left, max_distance)
     return Geometry(p_E, J_E, dist, n_l, p_l, p_r, c.cap_row[left], c.cap_row[right])
+
+
+@jit
+def chains_geometry(state, floats, ints):
+    """The compiled path's `Geometry` of this step, from a law's tables (`layout.pack_law_tables`):
+    its serial chains at the estimated state's positions, the pairs within d + p1."""
+    tables = law_tables(floats, ints)
+    return serial_chain_geometry(state[:tables.limits.nq], tables.chain, tables.max_distance)

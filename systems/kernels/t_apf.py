@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from systems.kernels import jit
-from systems.kernels.chain import serial_chain_geometry
+from systems.kernels.chain import chains_geometry
 from systems.kernels.command import command
 from systems.kernels.field import TRANSPOSE, arm_modes, map_into, map_repulsions, pair_repulsions, select_pairs
 from systems.kernels.layout import LawKernels, law_tables, read_t_apf, state_parts, write_telemetry
@@ -57,9 +57,7 @@ def t_apf_step(state, goals, geometry, x, floats, ints, step):
 @jit
 def t_apf_update(state, goals, x, floats, ints, step):
     """The compiled path's T-APF update: the serial chains' geometry, then `t_apf_step`."""
-    tables = law_tables(floats, ints)
-    geometry = serial_chain_geometry(state[:tables.limits.nq], tables.chain, tables.max_distance)
-    return t_apf_step(state, goals, geometry, x, floats, ints, step)
+    return t_apf_step(state, goals, chains_geometry(state, floats, ints), x, floats, ints, step)
 
 
 T_APF = LawKernels(t_apf_step, t_apf_update)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from systems.kernels import jit
-from systems.kernels.chain import serial_chain_geometry
+from systems.kernels.chain import chains_geometry
 from systems.kernels.command import command
 from systems.kernels.disturbance import disturb
 from systems.kernels.field import (PINV, arm_modes, arm_speeds2, attraction_speed, goal_distance_coefficients,
@@ -65,9 +65,7 @@ def vp_apf_step(state, goals, geometry, x, floats, ints, step):
 @jit
 def vp_apf_update(state, goals, x, floats, ints, step):
     """The compiled path's VP-APF update: the serial chains' geometry, then `vp_apf_step`."""
-    tables = law_tables(floats, ints)
-    geometry = serial_chain_geometry(state[:tables.limits.nq], tables.chain, tables.max_distance)
-    return vp_apf_step(state, goals, geometry, x, floats, ints, step)
+    return vp_apf_step(state, goals, chains_geometry(state, floats, ints), x, floats, ints, step)
 
 
 VP_APF = LawKernels(vp_apf_step, vp_apf_update)

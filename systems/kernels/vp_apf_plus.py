@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from systems.kernels import jit
-from systems.kernels.chain import serial_chain_geometry
+from systems.kernels.chain import chains_geometry
 from systems.kernels.command import command
 from systems.kernels.disturbance import disturbance, mark_disturbed
 from systems.kernels.field import (PINV, arm_modes, arm_speeds2, attraction_speed, goal_distance_coefficients,
@@ -286,9 +286,7 @@ def vp_apf_plus_step(state, plan, geometry, x, floats, ints, step):
 @jit
 def vp_apf_plus_update(state, plan, x, floats, ints, step):
     """The compiled path's vp_apf_plus update: the serial chains' geometry, then `vp_apf_plus_step`."""
-    tables = law_tables(floats, ints)
-    geometry = serial_chain_geometry(state[:tables.limits.nq], tables.chain, tables.max_distance)
-    return vp_apf_plus_step(state, plan, geometry, x, floats, ints, step)
+    return vp_apf_plus_step(state, plan, chains_geometry(state, floats, ints), x, floats, ints, step)
 
 
 VP_APF_PLUS = LawKernels(vp_apf_plus_step, vp_apf_plus_update)
