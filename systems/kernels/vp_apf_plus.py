@@ -276,9 +276,9 @@ def vp_apf_plus_step(state, plan, geometry, x, floats, ints, step):
     desired, tel, mem = state_parts(x, tables.limits.nq)
     W, E, T, D, targets, plan_flags = plan_tables(plan)
     nq = tables.limits.nq
-    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], geometry, tables.mask, tables.on_ee, W, E, T, D, targets, plan_flags, mem.copy(), mem,
-                                  read_vp_apf_plus(tables.prm), tables.limits, tables.seed, tables.first_three,
-                                  step, tel)
+    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], geometry, tables.mask, tables.on_ee, W, E, T, D, targets,
+                                  plan_flags, mem.copy(), mem, read_vp_apf_plus(tables.prm), tables.limits,
+                                  tables.seed, tables.first_three, step, tel)
     command(desired, qd, tables.limits)
     return stalled
 
