@@ -45,16 +45,17 @@ FLOOR = "floor[vp_apf]"
 RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
 
 
-def _one(name: str, run: str, duration: float | None = None, recorded=None) -> dict:
+def _one(name: str, which: str, duration: float | None = None, recorded=None) -> dict:
+    """The metrics of one of RUNS (`which`) on scenario `name`."""
     from diagrams.simulation import build_replay, run
     sc = load_scenario(name)
-    if run == REPLAY:
+    if which == REPLAY:
         with build_replay(sc, *recorded) as sim:
             return sim.run(duration)
-    if run == FLOOR:
+    if which == FLOOR:
         with _build_floor(sc, *recorded) as sim:
             return sim.run(duration)
-    method, field, value = VARIANTS.get(run, (run, None, None))
+    method, field, value = VARIANTS.get(which, (which, None, None))
     sc.method = method
     if field is not None:
         setattr(sc.vp_apf, field, value)

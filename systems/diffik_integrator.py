@@ -36,7 +36,8 @@ class DiffIkIntegrator(LeafSystem):
         self._time_index = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("desired_state", self._index)
         self.DeclareStateOutputPort("update_time_us", self._time_index)
-        integrate_within_limits(np.r_[q0, np.zeros(n)], np.zeros(n), self._q_lower, self._q_upper, self._dt, n)  # compiled here, not in a run
+        # Compiled (or loaded from numba's cache) here, not inside a timed run:
+        integrate_within_limits(np.r_[q0, np.zeros(n)], np.zeros(n), self._q_lower, self._q_upper, self._dt, n)
 
     def qp_failure_steps(self, context) -> int:
         """Updates so far (in this system's `context`) at which Drake's QP failed."""
