@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from systems.kernels.layout import TApfRecord
-from systems.kernels.t_apf import T_APF
 from systems.apf_common import ApfLawBase
 from systems.apf_params import TApfParams
+from systems.kernels.layout import TApfRecord
+from systems.kernels.t_apf import T_APF
 
 
 class TApfController(ApfLawBase):

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from systems.kernels.layout import VpApfRecord
-from systems.kernels.vp_apf import VP_APF
 from systems.apf_common import ApfLawBase
 from systems.apf_params import VpApfParams
+from systems.kernels.layout import VpApfRecord
+from systems.kernels.vp_apf import VP_APF
 
 
 class VpApfController(ApfLawBase):

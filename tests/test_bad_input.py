@@ -3,7 +3,6 @@ are checked before anything runs, and a property test draws scenario files from 
 and corrupted values, corrupted YAML) and runs `run_sim.main()` in-process: exit 0 or 2, and on 2
 one line on stderr."""
 
-import pytest
 import dataclasses
 import json
 import math
@@ -11,6 +10,7 @@ import tempfile
 import unittest
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 

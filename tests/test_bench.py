@@ -1,7 +1,6 @@
 """The benchmark: generated tasks really are what their family claims; a short run's JSON shape;
 worker count does not change results."""
 
-import pytest
 import json
 import subprocess
 import sys
@@ -9,6 +8,7 @@ import tempfile
 import unittest
 from pathlib import Path
 
+import pytest
 import numpy as np
 
 from diagrams import bench

@@ -1,8 +1,8 @@
 """Section 3.1's segment distance against dense sampling and against SceneGraph's capsule distance."""
 
-import pytest
 import unittest
 
+import pytest
 import numpy as np
 from hypothesis import given, settings, strategies as st
 from pydrake.geometry import Capsule, ProximityProperties

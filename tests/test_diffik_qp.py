@@ -1,7 +1,8 @@
 """The QP peer: Drake's DifferentialInverseKinematicsSystem in the same station and scenarios."""
 
-import pytest
 import unittest
+
+import pytest
 
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation

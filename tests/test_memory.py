@@ -1,10 +1,11 @@
 """Bounded memory: ≥ 30 simulations built and run in one process keep (almost) nothing per build once
 each is closed (`Simulation.close`, which works around pydrake's immortal Python systems), every method."""
 
-import pytest
 import gc
 import os
 import unittest
+
+import pytest
 
 from diagrams.bench import worker_rss_mib as rss_mib
 from diagrams.scenario import load_scenario

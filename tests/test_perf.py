@@ -1,8 +1,9 @@
 """The perf command: its statistics and verdicts follow its own numbers (speed is measured and reported,
 never asserted)."""
 
-import pytest
 import unittest
+
+import pytest
 
 from diagrams import perf
 

@@ -1,11 +1,11 @@
 """The replay: arm colours, goal markers, the closest pair coloured by clearance (against SceneGraph),
 one replay per method from `compare --record`, and the recorded HTML in headless Chromium."""
 
-import pytest
 import tempfile
 import unittest
 from pathlib import Path
 
+import pytest
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams, Role
 

@@ -1,11 +1,12 @@
 """run_sim.py: listing, JSON metrics, and one-line errors with exit code 2 on bad input."""
 
-import pytest
 import json
 import subprocess
 import sys
 import unittest
 from pathlib import Path
+
+import pytest
 
 import run_sim
 from in_process import run_main as _main

@@ -1,9 +1,9 @@
 """Every built-in scenario with every method: a short smoke run, then the acceptance checks on
 full runs (what the comparison tables of docs/results.md report)."""
 
-import pytest
 import unittest
 
+import pytest
 import numpy as np
 
 from diagrams.scenario import METHODS, builtin_scenarios, load_scenario

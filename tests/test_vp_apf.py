@@ -1,11 +1,11 @@
 """VpApfController at the systems level: ports, hand-computed Eq 18–20, finiteness, reproducibility,
 SceneGraph closest points against the paper's segment distance, another D-H table."""
 
-import pytest
 import tempfile
 import unittest
 from pathlib import Path
 
+import pytest
 import numpy as np
 
 from diagrams.scenario import Scenario, load_scenario

@@ -1,9 +1,9 @@
 """vp_apf_plus at the systems level, one test per component: circulation senses, null-space repulsion,
 the watchdog and yield, the switches, conflicting goals, determinism."""
 
-import pytest
 import unittest
 
+import pytest
 import numpy as np
 
 from diagrams.scenario import load_scenario
