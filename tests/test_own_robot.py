@@ -136,3 +136,25 @@ class TestCylinders(unittest.TestCase):
             self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
         # The enclosing capsules keep the cylinders at least as far apart as the exact shapes do.
         self.assertGreaterEqual(compiled["min_distance_m"], exact["min_distance_m"] - 1e-3)
+
+
+class TestOwnDiagram(unittest.TestCase):
+    @pytest.mark.slow
+    def test_the_example_keeps_d_and_reaches_both_goals(self):
+        # examples/own_diagram.py: a plant of its own, Drake's InverseDynamicsController, VP-APF between.
+        import re
+        import subprocess
+        import sys
+        root = Path(__file__).resolve().parent.parent
+        r = subprocess.run([sys.executable, str(root / "examples" / "own_diagram.py")], capture_output=True,
+                           text=True, timeout=300)
+        self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+        d, left, right = map(float, re.search(r"saw ([\d.]+) m .* errors ([\d.]+) and ([\d.]+) m", r.stdout).groups())
+        self.assertGreater(d, 0.1)
+        self.assertLess(max(left, right), 0.005)
+
+    def test_an_unknown_method_is_refused(self):
+        from diagrams.law import add_avoidance_law
+        with self.assertRaisesRegex(ValueError, "method must be one of t_apf, vp_apf, got 'quintic'"):
+            add_avoidance_law(None, plant=None, scene_graph=None, method="quintic", goals=[[0, 0, 0]] * 2,
+                              safety_distance=0.1, q0=[])
