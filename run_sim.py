@@ -86,6 +86,8 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="the randomized dual-arm safety benchmark",
                            description="The randomized dual-arm safety benchmark (docs/benchmark.md).")
     bench.add_argument("--n", type=int, default=20, help="tasks per family (default 20)")
+    bench.add_argument("--robot", metavar="NAME|FILE", help="a built-in robot (run_sim.py list) or a robot file; tasks "
+                       "are sampled from its own workspace (default: the paper's pair)")
     bench.add_argument("--seed", type=int, default=0, help="seed of the task sampler (default 0): the same seed, the same tasks")
     bench.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
     bench.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS),
@@ -318,6 +320,24 @@ def run_compare(args) -> int:
     return 0
 
 
+def _robot_option(ref: str | None) -> str | None:
+    """--robot: a built-in robot's name or a robot file (absolute, for the workers), checked here so
+    that a bad one is one line before any work starts."""
+    if ref is None:
+        return None
+    from models.robot import RobotError, builtin_robots, is_robot_file, load_robot
+    if ref not in builtin_robots():
+        if not is_robot_file(ref):
+            raise ScenarioError(f"--robot {ref!r}: neither a built-in robot ({', '.join(builtin_robots())}) nor a robot "
+                                "file (.yaml)")
+        ref = str(Path(ref).expanduser().absolute())
+    try:
+        load_robot(ref)
+    except RobotError as e:
+        raise ScenarioError(f"--robot: {e}") from None
+    return ref
+
+
 def run_bench_cli(args) -> int:
     from diagrams import bench
     if args.n < 1 or args.workers < 1:
@@ -329,6 +349,7 @@ def run_bench_cli(args) -> int:
         raise ScenarioError(f"--methods names {', '.join(twice)} more than once")
     from diagrams.scenario import Scenario
     validate(Scenario(duration=args.duration))  # a finite, positive --duration within the update limit
+    robot = _robot_option(args.robot)
     try:
         settings = bench.parse_settings(args.set)
         grid = bench.parse_grid(args.grid, settings)
@@ -342,7 +363,7 @@ def run_bench_cli(args) -> int:
     _writable(tasks_file, "the tasks file")
     try:
         result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings,
-                                 tasks_file=tasks_file, resume=args.resume, grid=grid, dask=args.dask)
+                                 tasks_file=tasks_file, resume=args.resume, grid=grid, dask=args.dask, robot=robot)
     except (bench.ResumeError, bench.DaskUnavailable) as e:
         raise ScenarioError(str(e)) from None
     except KeyboardInterrupt:
@@ -410,6 +431,10 @@ def print_list() -> None:
         text = (SCENARIO_DIR / f"{name}.yaml").read_text().splitlines()
         first = next((line.lstrip("# ").strip() for line in text if line.startswith("#")), "")
         print(f"  {name:12s} {first}")
+    from models.robot import builtin_robots, load_robot
+    print("robots (robot: NAME in a scenario, bench --robot NAME; the default is the paper's pair):")
+    for name in builtin_robots():
+        print(f"  {name:12s} {load_robot(name).description}")
     print("methods (--method M):")
     for name in METHODS:
         print(f"  {name:12s} {METHOD_LINES[name]}")

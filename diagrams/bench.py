@@ -35,8 +35,11 @@ FAMILIES = ("free", "crossing", "conflicting")
 BENCH_METHODS = ("quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 SAFETY_DISTANCE = 0.05
 MARGIN = 0.02
-# End-effector workspace shared by both arms (robot frame): in front of the torso, around the midline.
+# The paper arm's end-effector workspace shared by both arms (robot frame): in front of the torso,
+# around the midline. Another robot's is its robot file's `workspace_*`, or `derived_workspace`.
 WORKSPACE = (np.array([0.25, -0.45, -0.5]), np.array([0.85, 0.45, 0.15]))
+WORKSPACE_SAMPLES = 4000  # random configurations per arm (fixed seed) that `derived_workspace` reads
+WORKSPACE_PERCENTILES = (10.0, 90.0)  # of each arm's reachable points, per axis
 TASKS_PER_WORKER = 100  # a pool worker is replaced after this many tasks (bounded memory)
 DASK_WORKER_LIFETIME = "20 minutes"  # a Dask worker of `--dask local` is restarted after this
 
@@ -51,6 +54,7 @@ class _Sampler:
         self.plant, self.arms = self.f.plant, self.f.arms
         self.ctx = self.f.plant_context
         self.radius = _capsule_radius(self.f)
+        self.workspace = workspace(base, self)
 
     def ee(self, q):
         self.plant.SetPositions(self.ctx, q)
@@ -62,7 +66,7 @@ class _Sampler:
         hi = np.concatenate([a.q_upper for a in self.arms])
         for _ in range(tries):
             q = rng.uniform(lo, hi)
-            if all(np.all(p >= WORKSPACE[0]) and np.all(p <= WORKSPACE[1]) for p in self.ee(q)):
+            if all(np.all(p >= self.workspace[0]) and np.all(p <= self.workspace[1]) for p in self.ee(q)):
                 return q
         raise RuntimeError("no configuration found in the workspace")
 
@@ -89,12 +93,52 @@ class _Sampler:
         return q
 
 
+def workspace(base: Scenario, sampler: "_Sampler") -> tuple:
+    """The box (lower, upper) [m] in the robot frame that both end-effectors of a task lie in: the
+    paper arm's WORKSPACE, a robot file's `workspace_lower/upper`, or `derived_workspace`."""
+    from models.robot import is_robot_file, load_robot
+    if not is_robot_file(base.robot):
+        return WORKSPACE if base.robot == Scenario().robot else derived_workspace(sampler)
+    robot = load_robot(base.robot)
+    if robot.workspace_lower:
+        return np.array(robot.workspace_lower), np.array(robot.workspace_upper)
+    return derived_workspace(sampler)
+
+
+def derived_workspace(sampler: "_Sampler") -> tuple:
+    """The part of space both arms reach often: for each arm, the WORKSPACE_PERCENTILES of its
+    end-effector's coordinates over WORKSPACE_SAMPLES configurations uniform within its joint limits
+    (forward kinematics, a fixed seed); the box is the two arms' boxes' intersection."""
+    rng = np.random.default_rng(0)
+    lo = np.concatenate([a.q_lower for a in sampler.arms])
+    hi = np.concatenate([a.q_upper for a in sampler.arms])
+    points = np.array([sampler.ee(rng.uniform(lo, hi)) for _ in range(WORKSPACE_SAMPLES)])  # (N, 2, 3)
+    low = np.percentile(points, WORKSPACE_PERCENTILES[0], axis=0).max(axis=0)
+    high = np.percentile(points, WORKSPACE_PERCENTILES[1], axis=0).min(axis=0)
+    if not np.all(low < high):
+        raise RuntimeError("the two arms share no workspace (their reachable boxes do not overlap): give the robot "
+                           "file's workspace_lower and workspace_upper")
+    return low, high
+
+
 def _capsule_radius(f) -> float:
-    from pydrake.geometry import Role
-    inspector = f.scene_graph.model_inspector()
-    for gid in inspector.GetAllGeometryIds(Role.kProximity):
-        return float(inspector.GetShape(gid).radius())
-    raise RuntimeError("robot has no collision geometry")
+    """The radius r of the capsule that ends at each arm's end-effector point (the conflicting family's
+    proof): the proximity geometry of the end-effector's body, or of the nearest body above it that
+    has one; the larger of the two arms'."""
+    plant, inspector = f.plant, f.scene_graph.model_inspector()
+    parent = {int(plant.get_joint(j).child_body().index()): plant.get_joint(j).parent_body()
+              for j in plant.GetJointIndices()}
+    radii = []
+    for arm in f.arms:
+        body = arm.ee_frame.body()
+        while body is not None and not plant.GetCollisionGeometriesForBody(body):
+            body = parent.get(int(body.index()))
+        if body is not None:
+            radii += [float(inspector.GetShape(g).radius()) for g in plant.GetCollisionGeometriesForBody(body)
+                      if hasattr(inspector.GetShape(g), "radius")]
+    if not radii:
+        raise RuntimeError("robot has no collision geometry at its end-effectors")
+    return max(radii)
 
 
 def make_task(sampler: _Sampler, seed: int, family: str, index: int, max_tries: int = 400) -> dict:
@@ -171,7 +215,7 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "goal_error_m": metrics["goal_error_m"]}
 
 
-_SAMPLER = None
+_SAMPLERS = {}
 
 
 PARAMETER_BLOCKS = ("vp_apf", "vp_apf_plus", "t_apf", "diffik_qp")
@@ -217,21 +261,26 @@ def _error_text(e: BaseException) -> str:
     return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
+def bench_base(robot: str | None, duration: float) -> Scenario:
+    """The scenario every task of a benchmark starts from: the paper's pair, or `robot` (a built-in
+    robot's name or a robot file, `models.robot`; or model directives)."""
+    return Scenario(duration=duration) if robot is None else Scenario(duration=duration, robot=robot)
+
+
 def run_task(job) -> list[dict]:
     """Worker: build the task (family, index) and run every method on it. A run that fails, for any
     reason, is recorded with its error (`error`) instead of its metrics; the other runs go on."""
-    global _SAMPLER
     import logging
     from diagrams.simulation import run
     # A worker prints no Drake warning: the table counts what they report (errors, QP fails), and
     # bench's output is the table (the "QP failed" warning is filtered in every process, diffik_qp.py).
     logging.getLogger("drake").setLevel(logging.ERROR)
-    seed, family, index, methods, duration, settings = job
-    base = apply_settings(Scenario(duration=duration), settings)
+    seed, family, index, methods, duration, settings, robot = job
+    base = apply_settings(bench_base(robot, duration), settings)
     try:
-        if _SAMPLER is None:
-            _SAMPLER = _Sampler(base)
-        task = make_task(_SAMPLER, seed, family, index)
+        if robot not in _SAMPLERS:  # one per robot and worker process, built once
+            _SAMPLERS[robot] = _Sampler(base)
+        task = make_task(_SAMPLERS[robot], seed, family, index)
     except Exception as e:  # no task: every method's run fails with the same error
         return [{"family": family, "index": index, "method": m, "error": _error_text(e)} for m in methods]
     out = []
@@ -352,9 +401,11 @@ class DaskUnavailable(ValueError):
     """--dask without Dask's distributed package, or with a scheduler that cannot be reached."""
 
 
-def _header(seed, methods, duration, settings, grid=()) -> dict:
+def _header(seed, methods, duration, settings, grid=(), robot=None) -> dict:
     h = {"seed": seed, "methods": list(methods), "duration_s": duration,
          "settings": [f"{b}.{k}={v}" for b, k, v in settings]}
+    if robot is not None:
+        h["robot"] = robot
     if grid:
         h["grid"] = [f"{b}.{k}=" + ",".join(str(v) for v in vs) for b, k, vs in grid]
     return {"bench": h}
@@ -476,12 +527,12 @@ def _results(items, workers: int, dask: str | None):
 
 
 def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=(),
-              tasks_file=None, resume: bool = False, grid=(), dask: str | None = None) -> dict:
+              tasks_file=None, resume: bool = False, grid=(), dask: str | None = None, robot: str | None = None) -> dict:
     """Every method on n tasks per family, for every grid combination (`combinations`). Each finished
     task is appended to `tasks_file` (one JSON line, after a header line naming the benchmark) as it
     completes; with `resume`, the tasks already there are not run again. The result does not depend on
     workers, the executor (`dask`) or resumes (timings and memory aside)."""
-    header = _header(seed, methods, duration, settings, grid)
+    header = _header(seed, methods, duration, settings, grid, robot)
     combos = combinations(settings, grid)
     done = {}
     if tasks_file is not None and resume and os.path.exists(tasks_file):
@@ -494,7 +545,8 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
     keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in FAMILIES for i in range(n)]
     kept = dict(done)  # the file keeps every task it had, also those beyond this n
     done = {k: done[k] for k in keys if k in done}
-    items = [(c, (seed, FAMILIES[f], i, tuple(methods), duration, combos[c])) for c, f, i in keys if (c, f, i) not in done]
+    items = [(c, (seed, FAMILIES[f], i, tuple(methods), duration, combos[c], robot))
+             for c, f, i in keys if (c, f, i) not in done]
     results = dict(done)
     from diagrams.progress import progress as bar
     with _results(items, workers, dask) as finished:  # first: a cluster that cannot be had changes nothing
@@ -522,6 +574,7 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
                 sink.close()
     rss = [r.get("worker_rss_mib") for k in results for r in results[k] if r.get("worker_rss_mib") is not None]
     out = {"n_per_family": n, "seed": seed, "duration_s": duration, "safety_distance_m": SAFETY_DISTANCE,
+           "robot": robot or "paper",
            "settings": header["bench"]["settings"], "resumed_tasks": len(done),
            "executor": "dask" if dask else ("pool" if workers > 1 and len(items) > 1 else "process"),
            "max_worker_rss_mib": max(rss) if rss else None}

@@ -55,7 +55,7 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
     P = scenario.diffik_qp
     checker, arms = make_collision_checker(scenario)
     plant = checker.plant()
-    ee = {f"{plant.GetModelInstanceName(a.instance)}::{scenario.ee_frame}": a for a in arms}
+    ee = {f"{plant.GetModelInstanceName(a.instance)}::{a.ee_frame.name()}": a for a in arms}
     masks = {name: POSITION_ONLY for name in ee}
     recipe = DiffIk.Recipe()
     recipe.AddIngredient(DiffIk.LeastSquaresCost(DiffIk.LeastSquaresCost.Config(

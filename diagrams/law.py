@@ -21,7 +21,7 @@ LAWS = ("t_apf", "vp_apf")
 
 def add_avoidance_law(builder, *, plant, scene_graph, method: str = "vp_apf", goals, safety_distance: float,
                       q0, params=None, left_model: str = "left", right_model: str = "right",
-                      ee_frame: str = "link7", control_period: float = 0.005, goal_tolerance: float = 0.005,
+                      ee_frame: str = "", control_period: float = 0.005, goal_tolerance: float = 0.005,
                       seed: int = 0, name: str | None = None):
     """Add `method`'s LeafSystem to `builder`, connected to the plant's state and SceneGraph's query
     object; returns (law, {output name: OutputPort}).

@@ -57,10 +57,13 @@ class Scenario:
 
     Args:
         description: free text.
-        robot: Drake model directives (or URDF/SDFormat) of both arms; `package://vp_apf_dual_arm/...` is ours.
-            A relative path in a scenario file is relative to that file's folder.
+        robot: both arms: a robot file (`models.robot`: D-H tables as data; a built-in robot's name, such
+            as `ur5e_pair`, or a path), or Drake model directives (or URDF/SDFormat);
+            `package://vp_apf_dual_arm/...` is the paper's. A relative path in a scenario file is relative
+            to that file's folder.
         left_model, right_model: model-instance names of the two arms in `robot`.
-        ee_frame: name of the end-effector frame in each arm ("body7" of Algorithm 1).
+        ee_frame: name of the end-effector frame in each arm ("body7" of Algorithm 1); empty: the one
+            body at the end of each arm's chain (link7 of the paper's arm, link{n+1} of a generated one).
         q0_left, q0_right: initial joint angles [rad].
         goal_left, goal_right: end-effector goals [m] in the robot frame R (= Drake's world frame).
         safety_distance: d [m], the minimum allowed distance between the arms' surfaces.
@@ -87,7 +90,7 @@ class Scenario:
     robot: str = "package://vp_apf_dual_arm/dual_arm.dmd.yaml"
     left_model: str = "left"
     right_model: str = "right"
-    ee_frame: str = "link7"
+    ee_frame: str = ""
     q0_left: list[float] = field(default_factory=lambda: [0.0] * 6)
     q0_right: list[float] = field(default_factory=lambda: [0.0] * 6)
     goal_left: list[float] = field(default_factory=lambda: [0.168, -0.0427, -0.354])
@@ -169,26 +172,29 @@ def load_scenario(name=None, path=None) -> Scenario:
         scenario = overlay(Scenario(), text)
     except ValueError as e:
         raise ScenarioError(f"bad scenario file {path.name}: {e}") from None
-    if scenario.robot.strip() and "://" not in scenario.robot and not Path(scenario.robot).expanduser().is_absolute():
+    from models.robot import builtin_robots
+    if (scenario.robot.strip() and "://" not in scenario.robot and scenario.robot not in builtin_robots()
+            and not Path(scenario.robot).expanduser().is_absolute()):
         scenario.robot = str(path.parent.absolute() / scenario.robot)  # a file's paths are relative to the file
     validate(scenario)
     return scenario
 
 
-def overlay(base: Scenario, text: str) -> Scenario:
-    """`base` with the YAML `text` (any subset of the Scenario's keys) on top: Drake's
-    `yaml_load_typed(defaults=base)`, after the checks that give its refusals one message form
-    (`_check_shapes`; a key given twice, `_OnceLoader`). The one parser of scenario files, `--set`
-    and `--grid`. Raises ValueError with a one-line message; `base` is not changed."""
+def overlay(base, text: str):
+    """`base` (a Scenario, or another schema's dataclass: a robot file's) with the YAML `text` (any
+    subset of its keys) on top: Drake's `yaml_load_typed(defaults=base)`, after the checks that give
+    its refusals one message form (`_check_shapes`; a key given twice, `_OnceLoader`). The one parser
+    of scenario files, robot files, `--set` and `--grid`. Raises ValueError with a one-line message;
+    `base` is not changed."""
     try:
         data = yaml.load(text, Loader=_OnceLoader)  # PyYAML, which Drake parses with; Drake's yaml_load fails on a non-string key
     except yaml.YAMLError as e:
         raise ValueError(_yaml_error(e)) from None
     if not isinstance(data, dict):
         raise ValueError(f"it holds {_shown(data)}, not keys with values (such as `method: vp_apf`)")
-    _check_shapes(data, Scenario)
+    _check_shapes(data, type(base))
     try:
-        return yaml_load_typed(schema=Scenario, data=text, defaults=base)
+        return yaml_load_typed(schema=type(base), data=text, defaults=base)
     except Exception as e:  # yaml_load_typed raises RuntimeError, ValueError, yaml errors
         raise ValueError(_first_line(e)) from None
 
@@ -221,9 +227,19 @@ def _shown(x) -> str:
     return repr(x)
 
 
+def _optional_of(kind):
+    """X for typing.Optional[X] (X | None), else None."""
+    args = typing.get_args(kind)
+    if typing.get_origin(kind) in (typing.Union, getattr(__import__("types"), "UnionType", None)) \
+            and len(args) == 2 and type(None) in args:
+        return next(a for a in args if a is not type(None))
+    return None
+
+
 def _schema_fields(kind) -> dict | None:
     """{field: type} of a dataclass or of one of Drake's config structs (its `__fields__`, which
     yaml_load_typed reads), or None for a leaf type."""
+    kind = _optional_of(kind) or kind
     if dataclasses.is_dataclass(kind):
         return typing.get_type_hints(kind)
     fields = getattr(kind, "__fields__", None)
@@ -249,6 +265,10 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
             near = difflib.get_close_matches(str(key), list(types), n=1)
             raise ValueError(f"{prefix[:-1] + ' has no' if prefix else 'unknown'} key {key!r}"
                              + (f" (did you mean {near[0]}?)" if near else ""))
+        if _optional_of(kind) is not None:
+            if value is None:
+                continue
+            kind = _optional_of(kind)
         if _schema_fields(kind) is not None:
             if not isinstance(value, dict):
                 example = next(iter(_schema_fields(kind)))
@@ -256,16 +276,24 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
                                  f"{_shown(getattr(kind(), example))}), got {_shown(value)}")
             _check_shapes(value, kind, name + ".")
         elif typing.get_origin(kind) is list:
-            if not isinstance(value, list):
-                raise ValueError(f"{name} must be a list of numbers, got {_shown(value)}")
-            for i, x in enumerate(value):
-                if not _is_number(x):
-                    raise ValueError(f"{name}[{i}] must be a number, got {_shown(x)}")
+            _check_list(value, typing.get_args(kind)[0], name)
         elif kind in (float, int):
             if not _is_number(value, kind):
                 raise ValueError(f"{name} must be {_TAKES[kind]}, got {_shown(value)}")
         elif kind in (bool, str) and not isinstance(value, kind):
             raise ValueError(f"{name} must be {_TAKES[kind]}, got {_shown(value)}")
+
+
+def _check_list(value, item, name: str) -> None:
+    """A list of numbers (item float) or of lists of numbers (item list[float])."""
+    nested = typing.get_origin(item) is list
+    if not isinstance(value, list):
+        raise ValueError(f"{name} must be a list of {'rows of numbers' if nested else 'numbers'}, got {_shown(value)}")
+    for i, x in enumerate(value):
+        if nested:
+            _check_list(x, typing.get_args(item)[0], f"{name}[{i}]")
+        elif not _is_number(x):
+            raise ValueError(f"{name}[{i}] must be a number, got {_shown(x)}")
 
 
 def _finite(name: str, xs, n: int | None) -> None:

@@ -28,11 +28,13 @@ class DHRow:
         alpha: twist α_{i-1} [rad], about the previous frame's x-axis.
         a: link length a_{i-1} [m], along the previous frame's x-axis.
         d: offset d_i [m], along joint i's z-axis.
+        theta: joint offset [rad]: the row's θ_i is q_i + theta (0 in the paper's table).
     """
 
     alpha: float = 0.0
     a: float = 0.0
     d: float = 0.0
+    theta: float = 0.0  # the joint's offset [rad]: θ_i = q_i + theta
 
 
 @dataclass
@@ -63,6 +65,11 @@ class ArmSpec:
         velocity_limits: [rad/s] per joint (n).
         effort_limits: [N m] per joint (n).
         links: mass properties of links 1..n (link i is the body moved by joint i).
+        tool: E in frame n [m]; None puts it at (tool_length, 0, 0). tool_alpha: a twist [rad] about
+            x_n of the tool frame (a standard D-H table's last α_n, `models.robot`).
+        capsule_radii: one radius per link (n), None: `capsule_radius` for every link.
+        position_lower, position_upper: per-joint bounds [rad] (n each), None: ±position_limit.
+        acceleration_limits, jerk_limits: [rad/s², rad/s³] per joint where published (n), else None.
     """
 
     dh: list[DHRow] = field(default_factory=list)
@@ -72,6 +79,28 @@ class ArmSpec:
     velocity_limits: list[float] = field(default_factory=lambda: [2.0] * 6)
     effort_limits: list[float] = field(default_factory=lambda: [300.0, 300.0, 200.0, 200.0, 100.0, 100.0])
     links: list[LinkInertia] = field(default_factory=list)
+    tool: list[float] | None = None
+    tool_alpha: float = 0.0
+    capsule_radii: list[float] | None = None
+    position_lower: list[float] | None = None
+    position_upper: list[float] | None = None
+    acceleration_limits: list[float] | None = None
+    jerk_limits: list[float] | None = None
+
+    @property
+    def tool_point(self) -> np.ndarray:
+        """E in frame n [m]."""
+        return np.array(self.tool if self.tool is not None else [self.tool_length, 0.0, 0.0], dtype=float)
+
+    def radius(self, i: int) -> float:
+        """Capsule radius of link i (1..n)."""
+        return float(self.capsule_radius if self.capsule_radii is None else self.capsule_radii[i - 1])
+
+    def limits(self, i: int) -> tuple[float, float]:
+        """(lower, upper) position bound of joint i (1..n) [rad]."""
+        lo = -self.position_limit if self.position_lower is None else self.position_lower[i - 1]
+        hi = self.position_limit if self.position_upper is None else self.position_upper[i - 1]
+        return float(lo), float(hi)
 
 
 def paper_arm(d2: float = 0.30, d4: float = 0.30, d6: float = 0.25, tool: float = 0.10,
@@ -116,9 +145,19 @@ class DualArmSpec:
     shoulder_offset: float = 0.30
     torso_mass: float = 64.2
     torso_inertia: list[float] = field(default_factory=lambda: [8.52, 6.00, 3.04])
+    right_arm: ArmSpec | None = None  # None: the right arm is `arm` too
+    bases: dict | None = None  # side -> 4×4 X_RB; None: the paper's shoulders (below)
+    torso: bool = True  # the torso body (visual only); False: the arms are welded to the world
+    torso_size: list[float] | None = None  # box [m]; None: the paper torso's
+    torso_center: list[float] | None = None  # the box's centre [m] in R; None: the paper torso's
+
+    def arm_of(self, side: str) -> ArmSpec:
+        return self.right_arm if side == "right" and self.right_arm is not None else self.arm
 
     def X_RB(self, side: str) -> np.ndarray:
         """4×4 pose of the `side` arm's base frame in the robot frame."""
+        if self.bases is not None:
+            return np.asarray(self.bases[side], dtype=float)
         if side == "left":
             return _pose(_rotz(np.pi / 2), [0.0, self.shoulder_offset, 0.0])
         if side == "right":
@@ -133,6 +172,11 @@ def default_dual_arm() -> DualArmSpec:
 def _rotz(t: float) -> np.ndarray:
     c, s = np.cos(t), np.sin(t)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rotx(t: float) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _pose(R, p) -> np.ndarray:
@@ -167,9 +211,9 @@ def forward_kinematics(arm: ArmSpec, q, X_RB: np.ndarray | None = None) -> list[
     X = np.eye(4) if X_RB is None else np.asarray(X_RB, dtype=float)
     poses = []
     for row, theta in zip(arm.dh, np.asarray(q, dtype=float)):
-        X = X @ dh_transform(row, theta)
+        X = X @ dh_transform(row, theta + row.theta)
         poses.append(X)
-    poses.append(X @ _pose(np.eye(3), [arm.tool_length, 0.0, 0.0]))
+    poses.append(X @ _pose(_rotx(arm.tool_alpha), arm.tool_point))
     return poses
 
 
@@ -180,6 +224,6 @@ def link_segment(arm: ArmSpec, i: int) -> tuple[np.ndarray, np.ndarray]:
     modified convention that vector does not depend on θ_{i+1}: (a_i, −sin α_i d_{i+1}, cos α_i d_{i+1}).
     """
     if i == len(arm.dh):
-        return np.zeros(3), np.array([arm.tool_length, 0.0, 0.0])
+        return np.zeros(3), arm.tool_point
     nxt = arm.dh[i]
     return np.zeros(3), np.array([nxt.a, -np.sin(nxt.alpha) * nxt.d, np.cos(nxt.alpha) * nxt.d])

@@ -302,6 +302,6 @@ class TestFailedRuns(unittest.TestCase):
     def test_run_task_records_the_error(self):
         from unittest import mock
         with mock.patch("diagrams.simulation.build_simulation", side_effect=RuntimeError("FCL failed\nmore")):
-            out = bench.run_task((3, "free", 0, ("quintic", "t_apf"), 0.1, ()))
+            out = bench.run_task((3, "free", 0, ("quintic", "t_apf"), 0.1, (), None))
         self.assertEqual([r["method"] for r in out], ["quintic", "t_apf"])
         self.assertEqual(out[0]["error"], "RuntimeError: FCL failed")

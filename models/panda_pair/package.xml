@@ -1,0 +1,8 @@
+<?xml version="1.0"?>
+<package format="2">
+  <name>panda_pair</name>
+  <version>0.1.0</version>
+  <description>Franka Panda pair (modified D-H, 7 joints), upright, 0.7 m apart</description>
+  <maintainer email="none@example.com">vp-apf-dual-arm</maintainer>
+  <license>MIT</license>
+</package>
