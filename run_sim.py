@@ -114,9 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(message: str) -> int:
+def _fail(message: str, code: int = 2) -> int:
     print(f"error: {message}", file=sys.stderr)
-    return 2
+    return code
 
 
 def _scenario(args):
@@ -463,7 +463,9 @@ def main(argv=None) -> int:
         return run_compare(args) if command == "compare" else run_single(args)
     except ScenarioError as e:
         return _fail(str(e))
-    except SystemExit as e:  # --help
+    except SystemExit as e:  # --help, a parse error; or a Drake assertion, which pydrake raises as SystemExit
+        if isinstance(e.code, str):
+            return _fail(f"Drake stopped: {e.code.strip().splitlines()[0]}", code=1)
         return e.code if isinstance(e.code, int) else 0
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -54,13 +54,20 @@ class _Sampler:
         self.plant, self.arms = self.f.plant, self.f.arms
         self.ctx = self.f.plant_context
         self.radius = _capsule_radius(self.f)
+        self.table_top = _table_top(base)
         self.workspace = workspace(base, self)
 
     def ee(self, q):
         self.plant.SetPositions(self.ctx, q)
         return [a.ee_frame.CalcPoseInWorld(self.ctx).translation() for a in self.arms]
 
-    def random_config(self, rng, tries=2000):
+    def base_position(self, arm) -> np.ndarray:
+        """Where the arm's first joint's parent body is (its base) in the robot frame."""
+        joint = next(self.plant.get_joint(j) for j in self.plant.GetJointIndices(arm.instance)
+                     if self.plant.get_joint(j).velocity_start() == arm.v_indices[0])
+        return joint.parent_body().body_frame().CalcPoseInWorld(self.ctx).translation()
+
+    def random_config(self, rng, tries=20000):
         """Joint angles with both end-effectors inside the shared workspace."""
         lo = np.concatenate([a.q_lower for a in self.arms])
         hi = np.concatenate([a.q_upper for a in self.arms])
@@ -106,19 +113,39 @@ def workspace(base: Scenario, sampler: "_Sampler") -> tuple:
 
 
 def derived_workspace(sampler: "_Sampler") -> tuple:
-    """The part of space both arms reach often: for each arm, the WORKSPACE_PERCENTILES of its
-    end-effector's coordinates over WORKSPACE_SAMPLES configurations uniform within its joint limits
-    (forward kinematics, a fixed seed); the box is the two arms' boxes' intersection."""
+    """The part of space both arms reach: each arm's end-effector over WORKSPACE_SAMPLES
+    configurations uniform within its joint limits (forward kinematics, a fixed seed); a point of one
+    arm is shared where its distance from the other arm's base lies within the other's sampled reach
+    (its WORKSPACE_PERCENTILES of distance); the box is the WORKSPACE_PERCENTILES of the shared points
+    per axis, above the robot's table (`torso`) where it has one."""
     rng = np.random.default_rng(0)
     lo = np.concatenate([a.q_lower for a in sampler.arms])
     hi = np.concatenate([a.q_upper for a in sampler.arms])
     points = np.array([sampler.ee(rng.uniform(lo, hi)) for _ in range(WORKSPACE_SAMPLES)])  # (N, 2, 3)
-    low = np.percentile(points, WORKSPACE_PERCENTILES[0], axis=0).max(axis=0)
-    high = np.percentile(points, WORKSPACE_PERCENTILES[1], axis=0).min(axis=0)
+    bases = [sampler.base_position(a) for a in sampler.arms]
+    shared = []
+    for me, other in ((0, 1), (1, 0)):
+        reach = np.linalg.norm(points[:, other] - bases[other], axis=1)
+        r_lo, r_hi = np.percentile(reach, WORKSPACE_PERCENTILES)
+        mine = np.linalg.norm(points[:, me] - bases[other], axis=1)
+        shared.append(points[(mine >= r_lo) & (mine <= r_hi), me])
+    shared = np.concatenate(shared)
+    if len(shared) < 100:
+        raise RuntimeError("the two arms share almost no workspace: give the robot file's workspace_lower and "
+                           "workspace_upper")
+    low, high = np.percentile(shared, WORKSPACE_PERCENTILES, axis=0)
+    low[2] = max(low[2], sampler.table_top)
     if not np.all(low < high):
-        raise RuntimeError("the two arms share no workspace (their reachable boxes do not overlap): give the robot "
-                           "file's workspace_lower and workspace_upper")
+        raise RuntimeError("the two arms share no workspace above the table: give the robot file's workspace_lower "
+                           "and workspace_upper")
     return low, high
+
+
+def _table_top(base: Scenario) -> float:
+    """The height of a robot file's table (`torso`) top [m], -inf where there is none."""
+    from models.robot import is_robot_file, load_robot
+    torso = load_robot(base.robot).torso if is_robot_file(base.robot) else None
+    return -math.inf if torso is None else torso.center[2] + 0.5 * torso.size[2]
 
 
 def _capsule_radius(f) -> float:

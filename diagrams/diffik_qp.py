@@ -29,7 +29,7 @@ def make_collision_checker(scenario: Scenario):
     arms = load_dual_arm(rb.plant(), rb.scene_graph(), scenario)
     model = rb.Build()
     with drake_info_hidden():
-        checker = SceneGraphCollisionChecker(model=model, robot_model_instances=[a.instance for a in arms],
+        checker = SceneGraphCollisionChecker(model=model, robot_model_instances=list(dict.fromkeys(a.instance for a in arms)),
                                              edge_step_size=0.05, env_collision_padding=0.0,
                                              self_collision_padding=0.0)
     return checker, arms
@@ -64,11 +64,14 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
         posture_gain=P.posture_gain, cartesian_axis_masks=masks)))
     recipe.AddIngredient(DiffIk.CollisionConstraint(DiffIk.CollisionConstraint.Config(
         safety_distance=scenario.safety_distance, influence_distance=scenario.safety_distance + P.p1)))
-    recipe.AddIngredient(DiffIk.JointVelocityLimitConstraint(DiffIk.JointVelocityLimitConstraint.Config(),
-                                                             JointLimits(plant)))
     nq, nv = plant.num_positions(), plant.num_velocities()
+    active = np.zeros(nv, dtype=bool)  # the arms' joints; held ones (fingers, a torso joint) stay put
+    active[np.concatenate([a.v_indices for a in arms])] = True
+    mask = DofMask(active.tolist())
+    recipe.AddIngredient(DiffIk.JointVelocityLimitConstraint(DiffIk.JointVelocityLimitConstraint.Config(),
+                                                             JointLimits(plant, mask)))
     dik = builder.AddNamedSystem("diffik_qp_solver", DiffIk(
-        recipe, "world", checker, DofMask(nv, True), scenario.control_period, P.k_vx,
+        recipe, "world", checker, mask, scenario.control_period, P.k_vx,
         SpatialVelocity(np.full(3, 10.0), np.full(3, P.max_speed))))
     bus = BusValue()
     for name, goal in zip(ee, (scenario.goal_left, scenario.goal_right)):
@@ -83,10 +86,15 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
     lower = np.concatenate([a.q_lower for a in station.arms])
     upper = np.concatenate([a.q_upper for a in station.arms])
     order = np.concatenate([a.q_indices for a in station.arms])
-    q_lower, q_upper = np.empty(nq), np.empty(nq)
+    q_lower, q_upper = station.q0.copy(), station.q0.copy()  # a held joint stays at its start
     q_lower[order], q_upper[order] = lower, upper
     glue = builder.AddNamedSystem("diffik_qp", DiffIkIntegrator(q0=station.q0, q_lower=q_lower, q_upper=q_upper,
                                                                   control_period=scenario.control_period))
-    builder.Connect(dik.get_output_port_commanded_velocity(), glue.get_input_port())
+    if active.all():
+        builder.Connect(dik.get_output_port_commanded_velocity(), glue.get_input_port())
+    else:  # the solver answers for the active joints only: the held ones get zero velocity
+        spread = builder.AddNamedSystem("diffik_qp_active_joints", MatrixGain(selection(np.flatnonzero(active), nv).T))
+        builder.Connect(dik.get_output_port_commanded_velocity(), spread.get_input_port())
+        builder.Connect(spread.get_output_port(), glue.get_input_port())
     builder.Connect(glue.GetOutputPort("desired_state"), station.desired_state_input)
     return glue

@@ -47,16 +47,20 @@ def pid_stability(sim, t: np.ndarray, q_samples: np.ndarray) -> dict:
     """Per arm, the least stable plant step of its joint PIDs over the run's logged configurations
     (`station.pid_step_bounds`) and the first time it fell to the plant's step or below (None: never):
     from there on the discrete PID loop diverges and its torques chatter between the effort limits."""
-    from diagrams.station import pid_step_bounds
+    from diagrams.station import _step_bound, pid_step_bounds
     station, pid, h = sim.station, sim.scenario.pid, sim.scenario.plant_config.time_step
-    bounds = pid_step_bounds(station.plant, station.arms, station.pid_inertia, pid.bandwidth, pid.damping_ratio,
-                             q_samples)
+    if station.pid_mode == "inverse_dynamics":  # computed torque: M⁻¹ M = I, every mode λ = 1 at every pose
+        bounds = {a.name: _step_bound(np.ones(q_samples.shape[1]), pid.bandwidth, pid.damping_ratio) for a in station.arms}
+    else:
+        bounds = pid_step_bounds(station.plant, station.arms, station.pid_inertia, pid.bandwidth, pid.damping_ratio,
+                                 q_samples)
     bound, unstable_from = {}, {}
     for name, b in bounds.items():
         bad = np.flatnonzero(b <= h)
         bound[name] = _round(b.min(), 7)
         unstable_from[name] = float(t[bad[0]]) if bad.size else None
-    return {"pid_gain_scale": {k: _round(c, 4) for k, c in station.pid_gain_scale.items()},
+    return {"pid_mode": station.pid_mode, "pid_mode_reason": station.pid_mode_reason,
+            "pid_gain_scale": {k: _round(c, 4) for k, c in station.pid_gain_scale.items()},
             "pid_step_bound_s": bound, "pid_unstable_from_s": unstable_from,
             "pid_unstable": any(v is not None for v in unstable_from.values())}
 

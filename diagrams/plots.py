@@ -23,9 +23,9 @@ def trace(sim) -> dict:
     for arm in sim.station.arms:
         out[f"q_{arm.name}"] = x[arm.q_indices]
         out[f"v_{arm.name}"] = x[nq + arm.v_indices]
-        # Actuators follow the joints' order in each arm; net actuation is in actuator order.
-        act = [plant.get_joint_actuator(a).index() for a in plant.GetJointActuatorIndices(arm.instance)]
-        out[f"tau_{arm.name}"] = tau[[int(i) for i in act]]
+        # Net actuation is in actuator order: each joint's own actuator, in the arm's joint order.
+        by_v = {plant.get_joint_actuator(a).joint().velocity_start(): int(a) for a in plant.GetJointActuatorIndices()}
+        out[f"tau_{arm.name}"] = tau[[by_v[int(i)] for i in arm.v_indices]]
     return out
 
 

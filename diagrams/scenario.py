@@ -22,6 +22,7 @@ from systems.apf_params import DiffIkParams, TApfParams, VpApfParams, VpApfPlusP
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
 # The longest run a scenario may ask for: a 1e-7 s control period would otherwise run for hours.
 MAX_UPDATES, MAX_STEPS = 10**6, 10**7  # control updates, plant steps
+PID_MODES = ("auto", "apparent_inertia", "inverse_dynamics")
 METHODS = ("hold", "quintic", "t_apf", "vp_apf", "vp_apf_plus", "diffik_qp")
 
 
@@ -44,11 +45,17 @@ class PidParams:
         bandwidth: ω [rad/s].
         damping_ratio: ζ [-].
         ki_ratio: k_i = ki_ratio · k_p [1/s] (0 disables the integral term).
+        mode: `apparent_inertia` (the gains above, Drake's PidController plus gravity feed-forward),
+            `inverse_dynamics` (computed torque, Drake's InverseDynamicsController: k_p = ω², k_d = 2ζω
+            on each joint's acceleration), or `auto`: apparent_inertia unless its gain scale c leaves the
+            modes a damping ratio ζ √c below 1/√2 (`station.pid_mode`; each run's JSON says which as
+            `pid_mode`).
     """
 
     bandwidth: float = 60.0
     damping_ratio: float = 2.0
     ki_ratio: float = 0.0
+    mode: str = "auto"
 
 
 @dataclass
@@ -61,9 +68,15 @@ class Scenario:
             as `ur5e_pair`, or a path), or Drake model directives (or URDF/SDFormat);
             `package://vp_apf_dual_arm/...` is the paper's. A relative path in a scenario file is relative
             to that file's folder.
-        left_model, right_model: model-instance names of the two arms in `robot`.
+        left_model, right_model: model-instance names of the two arms in `robot` (one name for both where
+            one file holds both arms: then give each arm's end-effector frame).
         ee_frame: name of the end-effector frame in each arm ("body7" of Algorithm 1); empty: the one
             body at the end of each arm's chain (link7 of the paper's arm, link{n+1} of a generated one).
+        left_ee_frame, right_ee_frame: one arm's end-effector frame, where the two differ (one file
+            holding both arms); empty: `ee_frame`.
+        left_base_frame, right_base_frame: the frame each arm starts from: its joints are those between
+            it and the end-effector frame, every other moving joint of the robot (fingers, a torso
+            joint) is held at its start; empty: the world.
         q0_left, q0_right: initial joint angles [rad].
         goal_left, goal_right: end-effector goals [m] in the robot frame R (= Drake's world frame).
         safety_distance: d [m], the minimum allowed distance between the arms' surfaces.
@@ -91,6 +104,10 @@ class Scenario:
     left_model: str = "left"
     right_model: str = "right"
     ee_frame: str = ""
+    left_ee_frame: str = ""
+    right_ee_frame: str = ""
+    left_base_frame: str = ""
+    right_base_frame: str = ""
     q0_left: list[float] = field(default_factory=lambda: [0.0] * 6)
     q0_right: list[float] = field(default_factory=lambda: [0.0] * 6)
     goal_left: list[float] = field(default_factory=lambda: [0.168, -0.0427, -0.354])
@@ -337,9 +354,10 @@ def validate(s: Scenario) -> None:
     _positive("safety_distance", s.safety_distance, allow_zero=True)
     if not s.robot.strip():
         raise ScenarioError("robot is empty: give the model file of both arms (a path or a package:// URL)")
-    if s.left_model == s.right_model:
-        raise ScenarioError(f"left_model and right_model are both {s.left_model!r}: the two arms are two model "
-                            "instances of the robot")
+    if s.left_model == s.right_model and not (s.left_ee_frame and s.right_ee_frame
+                                              and s.left_ee_frame != s.right_ee_frame):
+        raise ScenarioError(f"left_model and right_model are both {s.left_model!r}: where one model holds both "
+                            "arms, give each arm's end-effector frame (left_ee_frame, right_ee_frame)")
     h = s.plant_config.time_step
     if s.control_period < h - 1e-12:
         raise ScenarioError(f"control_period {s.control_period} is shorter than plant_config.time_step {h}")
@@ -351,6 +369,8 @@ def validate(s: Scenario) -> None:
     _positive("pid.bandwidth", s.pid.bandwidth)
     _positive("pid.damping_ratio", s.pid.damping_ratio)
     _positive("pid.ki_ratio", s.pid.ki_ratio, allow_zero=True)
+    if s.pid.mode not in PID_MODES:
+        raise ScenarioError(f"pid.mode must be one of {', '.join(PID_MODES)}, got {s.pid.mode!r}")
     for name in ("vp_apf", "vp_apf_plus", "t_apf", "diffik_qp"):
         try:
             getattr(s, name).validate(prefix=name)

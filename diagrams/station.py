@@ -16,7 +16,7 @@ import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, SceneGraph
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.controllers import InverseDynamics, PidController
+from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController, PidController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain, PassThrough
 
@@ -111,27 +111,93 @@ def _last_body(plant, instance, side: str) -> str:
 
 
 def arm_handles(plant, scenario: Scenario) -> tuple[ArmHandles, ArmHandles]:
-    """Handles of the left and right arm of a finalized plant."""
+    """Handles of the left and right arm of a finalized plant.
+
+    An arm is the chain of joints from its base (`Scenario.left_base_frame`, … ; empty: the world)
+    to its end-effector frame: every joint on that path that moves (single-DOF, revolute or
+    prismatic), in order from the base; welds are skipped. Its bodies are those its first joint
+    carries (fingers included) and its base's. Every other moving joint of the robot is held
+    (`held_joints`)."""
     arms = []
-    for side, model in zip(SIDES, (scenario.left_model, scenario.right_model)):
+    for side in SIDES:
+        model = getattr(scenario, f"{side}_model")
         if not plant.HasModelInstanceNamed(model):
             raise ScenarioError(f"robot has no model instance {model!r} for the {side} arm")
         instance = plant.GetModelInstanceByName(model)
-        ee_name = scenario.ee_frame or _last_body(plant, instance, side)
+        ee_name = getattr(scenario, f"{side}_ee_frame") or scenario.ee_frame or _last_body(plant, instance, side)
         if not plant.HasFrameNamed(ee_name, instance):
-            raise ScenarioError(f"{side} arm has no end-effector frame {ee_name!r}")
-        joints = [plant.get_joint(j) for j in plant.GetJointIndices(instance) if plant.get_joint(j).num_velocities() == 1]
+            raise ScenarioError(f"{side} arm has no end-effector frame {ee_name!r} in model instance {model!r}")
+        ee_frame = plant.GetFrameByName(ee_name, instance)
+        base_name = getattr(scenario, f"{side}_base_frame")
+        if base_name and not plant.HasFrameNamed(base_name, instance):
+            raise ScenarioError(f"{side} arm has no base frame {base_name!r} in model instance {model!r}")
+        base = plant.GetFrameByName(base_name, instance).body() if base_name else None
+        joints = _joint_path(plant, base, ee_frame, side)
         if len(joints) < 3:  # Algorithm 1 disturbs joints 1–3
-            raise ScenarioError(f"{side} arm has {len(joints)} single-DOF joints; the laws need at least 3")
+            raise ScenarioError(f"{side} arm has {len(joints)} single-DOF joints between its base and "
+                                f"{ee_name!r}; the laws need at least 3")
         arms.append(ArmHandles(
-            name=side, instance=instance, ee_frame=plant.GetFrameByName(ee_name, instance),
+            name=side, instance=instance, ee_frame=ee_frame,
             q_indices=np.array([j.position_start() for j in joints]),
             v_indices=np.array([j.velocity_start() for j in joints]),
             q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
             q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
             v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]),
-            body_indices=tuple(plant.GetBodyIndices(instance))))
+            body_indices=_arm_bodies(plant, joints[0].parent_body() if base is None else base)))
+    shared = set(arms[0].body_indices) & set(arms[1].body_indices)
+    if shared:  # name the shared body nearest the root: the part both arms hang from
+        parent = {b: j.parent_body().index() for b, j in _parent_joints(plant).items()}
+        top = [b for b in sorted(shared, key=int) if parent.get(b) not in shared]
+        name = plant.get_body(top[0]).name()
+        raise ScenarioError(f"the two arms share body {name!r}: give each arm's base (left_base_frame, "
+                            "right_base_frame) below the part they share")
     return tuple(arms)
+
+
+def _parent_joints(plant) -> dict:
+    """{child body index: the joint that carries it} of a finalized plant."""
+    return {plant.get_joint(j).child_body().index(): plant.get_joint(j) for j in plant.GetJointIndices()}
+
+
+def _joint_path(plant, base, ee_frame, side: str) -> list:
+    """The moving joints from `base` (a body; None: the world) down to `ee_frame`'s body, base first."""
+    parent_joint, body, path = _parent_joints(plant), ee_frame.body(), []
+    stop = plant.world_body().index() if base is None else base.index()
+    while body.index() != stop:
+        joint = parent_joint.get(body.index())
+        if joint is None:  # reached the world without passing the base
+            raise ScenarioError(f"the {side} arm's end-effector frame {ee_frame.name()!r} is not below its base "
+                                f"{base.name()!r}: the joints between them are not a chain")
+        if joint.num_velocities() > 1:
+            raise ScenarioError(f"joint {joint.name()!r} between the {side} arm's base and its end-effector has "
+                                f"{joint.num_velocities()} degrees of freedom; an arm's joints are single-DOF")
+        if joint.num_velocities() == 1:
+            path.append(joint)
+        body = joint.parent_body()
+    return path[::-1]
+
+
+def _arm_bodies(plant, base) -> tuple:
+    """The body `base` and every body below it (sorted indices)."""
+    children = {}
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        children.setdefault(joint.parent_body().index(), []).append(joint.child_body().index())
+    out, todo = {}, [base.index()]
+    while todo:
+        b = todo.pop()
+        if int(b) not in out:
+            out[int(b)] = b
+            todo += children.get(b, [])
+    return tuple(out[k] for k in sorted(out))
+
+
+def held_joints(plant, arms) -> list:
+    """The robot's moving single-DOF joints outside both arms (fingers, a torso joint): the PIDs hold
+    them at their start; the laws leave them out."""
+    mine = {int(i) for a in arms for i in a.v_indices}
+    return [plant.get_joint(j) for j in plant.GetJointIndices()
+            if plant.get_joint(j).num_velocities() == 1 and plant.get_joint(j).velocity_start() not in mine]
 
 
 def filter_all_but_inter_arm_pairs(plant, scene_graph, arms) -> None:
@@ -147,24 +213,19 @@ def filter_all_but_inter_arm_pairs(plant, scene_graph, arms) -> None:
         manager.Apply(CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(bodies)))
 
 
-def add_missing_actuators(plant, scenario: Scenario) -> None:
-    """Give every single-DOF joint of the two arms that has no actuator one of its own (most URDFs
-    have no `<transmission>`, and Drake adds actuators only for those), before the plant is
-    finalized. Its effort limit is infinite: the URDF's `<limit effort>` reaches Drake through the
-    transmission's actuator only."""
-    import math
-
-    from pydrake.multibody.tree import JointActuatorIndex
+def add_missing_actuators(plant) -> None:
+    """Give every single-DOF joint of the robot that has no actuator one of its own (most URDFs have
+    no `<transmission>`, and Drake adds actuators only for those), before the plant is finalized: the
+    arms' joints are driven by their PIDs, every other one is held by its PID (`held_joints`). Its
+    effort limit is infinite: the URDF's `<limit effort>` reaches Drake through the transmission's
+    actuator only."""
+    from pydrake.multibody.tree import JointActuatorIndex, JointIndex
     # (GetJointActuatorIndices answers only once the plant is finalized: every actuator is read here.)
     actuated = {int(plant.get_joint_actuator(JointActuatorIndex(a)).joint().index()) for a in range(plant.num_actuators())}
-    for model in (scenario.left_model, scenario.right_model):
-        if not plant.HasModelInstanceNamed(model):
-            continue  # arm_handles names the missing instance
-        instance = plant.GetModelInstanceByName(model)
-        for j in plant.GetJointIndices(instance):
-            joint = plant.get_joint(j)
-            if joint.num_velocities() == 1 and int(j) not in actuated:
-                plant.AddJointActuator(f"{joint.name()}_actuator", joint, math.inf)
+    for j in range(plant.num_joints()):
+        joint = plant.get_joint(JointIndex(j))
+        if joint.num_velocities() == 1 and j not in actuated:
+            plant.AddJointActuator(f"{joint.name()}_actuator", joint, math.inf)
 
 
 def load_dual_arm(plant, scene_graph, scenario: Scenario):
@@ -172,7 +233,7 @@ def load_dual_arm(plant, scene_graph, scenario: Scenario):
     filters; returns the arm handles. Every plant of the project (station, stand-alone, the QP peer's
     collision checker) is made here."""
     add_robot(plant, scenario)
-    add_missing_actuators(plant, scenario)
+    add_missing_actuators(plant)
     plant.Finalize()
     arms = arm_handles(plant, scenario)
     filter_all_but_inter_arm_pairs(plant, scene_graph, arms)
@@ -192,8 +253,26 @@ def arm_geometry_if_needed(plant, scene_graph, arms):
     return None if every <= on_arms else on_arms & every
 
 
+def held_group(plant, arms) -> tuple:
+    """The held joints (`held_joints`) as one more group of PID joints named `held` (empty tuple: none)."""
+    joints = held_joints(plant, arms)
+    if not joints:
+        return ()
+    return (ArmHandles(name="held", instance=None, ee_frame=None,
+                       q_indices=np.array([j.position_start() for j in joints]),
+                       v_indices=np.array([j.velocity_start() for j in joints]),
+                       q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
+                       q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
+                       v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]), body_indices=()),)
+
+
 def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
-    q0 = np.zeros(plant.num_positions())
+    """The plant's q at the start: the scenario's q0 of each arm; every held joint at its default
+    position (the model's, within its limits)."""
+    q0 = np.array(plant.GetDefaultPositions(), dtype=float)
+    for joint in held_joints(plant, arms):
+        i = joint.position_start()
+        q0[i] = np.clip(q0[i], joint.position_lower_limits()[0], joint.position_upper_limits()[0])
     for arm, q in zip(arms, (scenario.q0_left, scenario.q0_right)):
         q = np.asarray(q, dtype=float)
         if len(q) != len(arm.q_indices):
@@ -269,6 +348,8 @@ class DualArmStation:
     q0: np.ndarray
     pid_inertia: np.ndarray  # (nv,) the inertias the PIDs' gains were made from (`pid_inertia_stable_everywhere`)
     pid_gain_scale: dict  # by arm name: the factor on the start pose's apparent inertias (≤ 1)
+    pid_mode: str = "apparent_inertia"  # or inverse_dynamics (`pid_mode`)
+    pid_mode_reason: str = ""
     loggers: dict = field(default_factory=dict)  # the caller's: name -> VectorLogSink
 
     @property
@@ -426,33 +507,19 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
     # difference mode unstable at a 1 ms step (seen as ±effort-limit chatter).
     M = plant.CalcMassMatrix(ctx)
     M_diag = 1.0 / np.diag(np.linalg.inv(M))
-    check_pid_stability(M, M_diag, arms, scenario)
-    w, z, kir = scenario.pid.bandwidth, scenario.pid.damping_ratio, scenario.pid.ki_ratio
+    groups = arms + held_group(plant, arms)  # the PIDs' joints: the arms', and the held ones
+    check_pid_stability(M, M_diag, groups, scenario)
+    w, z = scenario.pid.bandwidth, scenario.pid.damping_ratio
     # The start pose's inertias give gains that can need a step under 1 ms at poses a run reaches
     # later (0.66 ms at the worst pose found, where the loop diverged into effort-limit chatter).
-    M_diag, gain_scale = pid_inertia_stable_everywhere(plant, arms, M_diag, q0, w, z, scenario.plant_config.time_step)
+    M_diag, gain_scale = pid_inertia_stable_everywhere(plant, groups, M_diag, q0, w, z, scenario.plant_config.time_step)
 
     desired = builder.AddNamedSystem("desired_state", PassThrough(nq + nv))
-    gravity = builder.AddNamedSystem(
-        "gravity_feedforward", InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
-    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
-    # One PidController for both arms' joints (the gains are per joint: the same arithmetic as one
-    # per arm, with fewer systems for the Simulator to evaluate at every plant step). P_x picks the
-    # arms' [q; v] from the plant's state, P_y puts each joint's torque on its actuator.
-    v = np.concatenate([arm.v_indices for arm in arms])
-    x = np.concatenate([np.concatenate([arm.q_indices for arm in arms]), nq + v])
-    P_x, P_y = selection(x, nq + nv), joint_to_actuator(plant, v)
-    m = M_diag[v]
-    kp = m * w * w
-    pid = builder.AddNamedSystem("joint_pid", PidController(
-        state_projection=P_x, output_projection=P_y, kp=kp, ki=kir * kp, kd=2 * z * w * m))
-    torque = builder.AddNamedSystem("joint_torque", Adder(2, P_y.shape[0]))
-    _connect_through(builder, desired.get_output_port(), pid.get_input_port_desired_state(), P_x, "desired_joint_state")
-    builder.Connect(plant.get_state_output_port(), pid.get_input_port_estimated_state())
-    builder.Connect(pid.get_output_port_control(), torque.get_input_port(0))
-    _connect_through(builder, gravity.get_output_port_generalized_force(), torque.get_input_port(1),
-                     P_y @ selection(v, nv), "joint_gravity")
-    builder.Connect(torque.get_output_port(), plant.get_actuation_input_port())
+    mode, why = pid_mode(scenario.pid, gain_scale)
+    if mode == "inverse_dynamics":
+        _add_inverse_dynamics_pid(builder, plant, desired, scenario.pid)
+    else:
+        _add_apparent_inertia_pid(builder, plant, desired, groups, M_diag, scenario.pid)
 
     monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(
         scene_graph.model_inspector(), arm_geometry=arm_geometry_if_needed(plant, scene_graph, arms)))
@@ -466,7 +533,76 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
     diagram = builder.Build()
     diagram.set_name("station")
     return DualArmStation(diagram=diagram, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
-                          pid_inertia=M_diag, pid_gain_scale=gain_scale)
+                          pid_inertia=M_diag, pid_gain_scale=gain_scale, pid_mode=mode, pid_mode_reason=why)
+
+
+RESONANCE_FREE_DAMPING = 1.0 / math.sqrt(2.0)  # the damping ratio from which a 2nd-order mode has no resonant peak
+
+
+def pid_mode(pid, gain_scale: dict) -> tuple[str, str]:
+    """(mode, why) of the joint PIDs: `pid.mode`, or for `auto` the apparent-inertia PIDs where every
+    group's gain scale c keeps a mode of the design inertia at least resonance-free, else computed
+    torque (Drake's InverseDynamicsController).
+
+    Scaling both gains by c (`pid_inertia_stable_everywhere`) scales a mode's damping ratio by √c:
+    k_d / (2 √(k_p m)) = ζ c m / (c^½ m) = ζ √c. Below 1/√2 the mode amplifies what excites it at
+    its frequency: with the Panda's gain scale 0.087 (ζ √c = 0.59) an arm that had reached its goal
+    swung ±0.13 rad at 2–3 Hz on its wrist for the rest of the run while the law's commands varied
+    by 0.01 rad (holding that same pose alone was steady); computed torque gives every mode ζ and ω
+    at every pose. Held joints (`held_joints`) take computed torque too: an apparent-inertia PID counts
+    on the other joints being free, and a waist joint under both arms yielded 0.13 rad to their
+    reactions in 1 s."""
+    if pid.mode != "auto":
+        return pid.mode, f"pid.mode: {pid.mode}"
+    if "held" in gain_scale:  # a waist joint's apparent-inertia PID drifted 0.13 rad under the arms' reactions
+        return "inverse_dynamics", "the robot has held joints: computed torque holds them against the arms' reactions"
+    worst = min(gain_scale, key=gain_scale.get)
+    zeta = pid.damping_ratio * math.sqrt(gain_scale[worst])
+    if zeta >= RESONANCE_FREE_DAMPING:
+        return "apparent_inertia", f"ζ √c = {zeta:.2f} ≥ 1/√2 on every arm"
+    return "inverse_dynamics", (f"the {worst} arm's gain scale {gain_scale[worst]:.3g} leaves its modes a damping ratio "
+                                f"ζ √c = {zeta:.2f} < 1/√2")
+
+
+def _add_apparent_inertia_pid(builder, plant, desired, groups, M_diag, pid) -> None:
+    """One PidController for every PID joint (the gains are per joint: the same arithmetic as one per
+    arm, with fewer systems for the Simulator to evaluate at every plant step), plus gravity
+    feed-forward. P_x picks the joints' [q; v] from the plant's state, P_y puts each joint's torque on
+    its actuator."""
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    w, z, kir = pid.bandwidth, pid.damping_ratio, pid.ki_ratio
+    gravity = builder.AddNamedSystem(
+        "gravity_feedforward", InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
+    v = np.concatenate([g.v_indices for g in groups])
+    x = np.concatenate([np.concatenate([g.q_indices for g in groups]), nq + v])
+    P_x, P_y = selection(x, nq + nv), joint_to_actuator(plant, v)
+    m = M_diag[v]
+    kp = m * w * w
+    pid_system = builder.AddNamedSystem("joint_pid", PidController(
+        state_projection=P_x, output_projection=P_y, kp=kp, ki=kir * kp, kd=2 * z * w * m))
+    torque = builder.AddNamedSystem("joint_torque", Adder(2, P_y.shape[0]))
+    _connect_through(builder, desired.get_output_port(), pid_system.get_input_port_desired_state(), P_x,
+                     "desired_joint_state")
+    builder.Connect(plant.get_state_output_port(), pid_system.get_input_port_estimated_state())
+    builder.Connect(pid_system.get_output_port_control(), torque.get_input_port(0))
+    _connect_through(builder, gravity.get_output_port_generalized_force(), torque.get_input_port(1),
+                     P_y @ selection(v, nv), "joint_gravity")
+    builder.Connect(torque.get_output_port(), plant.get_actuation_input_port())
+
+
+def _add_inverse_dynamics_pid(builder, plant, desired, pid) -> None:
+    """Drake's InverseDynamicsController: τ = M(q)(k_p e + k_i ∫e + k_d ė) + C(q, v) v − τ_g(q) with
+    k_p = ω², k_d = 2ζω, k_i = ki_ratio · k_p per joint: every mode at ω and ζ at every pose (the plant
+    is its own model). Every moving joint is actuated (`add_missing_actuators`), as it requires."""
+    nv = plant.num_velocities()
+    w, z, kir = pid.bandwidth, pid.damping_ratio, pid.ki_ratio
+    kp = np.full(nv, w * w)
+    controller = builder.AddNamedSystem("joint_pid", InverseDynamicsController(
+        plant, kp=kp, ki=kir * kp, kd=np.full(nv, 2 * z * w), has_reference_acceleration=False))
+    builder.Connect(desired.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(plant.get_state_output_port(), controller.get_input_port_estimated_state())
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port())
 
 
 def make_plant(scenario: Scenario, time_step: float = 0.0):

@@ -160,3 +160,35 @@ def run_main_generate(*argv):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestStableAtTheGoal(unittest.TestCase):
+    """An arm that reaches its goal stays there: on the Panda pair's free task the apparent-inertia
+    PIDs' gain scale (0.087) leaves the arm's modes a damping ratio of 0.59, and the left arm, once
+    arrived, swung on its wrist for the rest of the run; `pid.mode: auto` derives computed torque."""
+
+    def last_second_motion(self, mode):
+        from dataclasses import replace
+
+        from diagrams.scenario import load_scenario
+        from diagrams.simulation import run
+        sc = load_scenario("panda_free")
+        sc = replace(sc, method="vp_apf", pid=replace(sc.pid, mode=mode))
+
+        def motion(sim, metrics):
+            t = sim.logs()["state"].sample_times()
+            last = t >= t[-1] - 1.0
+            moved = {k: float(np.linalg.norm(np.ptp(p[last], axis=0))) for k, p in sim.ee_positions().items()}
+            return metrics, moved
+        return run(sc, then=motion)
+
+    def test_the_panda_arms_stay_at_their_goals(self):
+        metrics, moved = self.last_second_motion("auto")
+        self.assertEqual(metrics["pid_mode"], "inverse_dynamics")
+        self.assertTrue(metrics["reached"]["left"] and metrics["reached"]["right"], metrics["goal_error_m"])
+        self.assertLess(max(moved.values()), 0.001)  # [m] of end-effector motion in the last second
+
+    def test_the_apparent_inertia_pids_let_the_arm_swing_there(self):
+        metrics, moved = self.last_second_motion("apparent_inertia")
+        self.assertFalse(metrics["reached"]["left"])
+        self.assertGreater(moved["left"], 0.01)  # [m]: the limit cycle the derived mode removes

@@ -162,7 +162,8 @@ class TestSubcommands(unittest.TestCase):
 
     def test_a_scenario_may_be_named_like_a_command(self):
         rc, _, err = _main("run", "bench")  # looked up as a scenario, not run as the benchmark
-        self.assertEqual((rc, err.strip()), (2, "error: unknown scenario 'bench' (built-in: crossing, paper)"))
+        self.assertEqual((rc, err.strip()), (2, "error: unknown scenario 'bench' (built-in: crossing, panda_crossing, "
+                                                 "panda_free, paper, ur5e_crossing, ur5e_free)"))
 
     def test_help_is_the_module_docstring(self):
         rc, out, _ = _main("--help")

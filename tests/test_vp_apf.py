@@ -262,6 +262,7 @@ class TestGeometryBinding(unittest.TestCase):
         from diagrams.scenario import ScenarioError
         sc = load_scenario("paper")
         sc.ee_frame = "link3"  # link5's and link6's capsules move with joints 4–6, which E does not have
+        sc.q0_left, sc.q0_right = sc.q0_left[:3], sc.q0_right[:3]  # the arms are joints 1–3; 4–6 are held
         with self.assertRaisesRegex(ScenarioError, "not on the kinematic chain to the end-effector"):
             build_simulation(sc, check_reach=False)
 
