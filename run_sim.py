@@ -86,8 +86,8 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="the randomized dual-arm safety benchmark",
                            description="The randomized dual-arm safety benchmark (docs/benchmark.md).")
     bench.add_argument("--n", type=int, default=20, help="tasks per family (default 20)")
-    bench.add_argument("--robot", metavar="NAME|FILE", help="a built-in robot (run_sim.py list) or a robot file; tasks "
-                       "are sampled from its own workspace (default: the paper's pair)")
+    bench.add_argument("--robot", metavar="NAME|FILE", help="a built-in robot (run_sim.py list), a robot file, or model "
+                       "directives / URDF of both arms; tasks are sampled from its own workspace (default: the paper's pair)")
     bench.add_argument("--seed", type=int, default=0, help="seed of the task sampler (default 0): the same seed, the same tasks")
     bench.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
     bench.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS),
@@ -108,6 +108,8 @@ def _parser() -> argparse.ArgumentParser:
 
     perf = sub.add_parser("perf", help="the speed benchmark", description="The per-step speed benchmark.")
     perf.add_argument("--repeat", type=int, default=5, help="timed runs of each method (default 5)")
+    perf.add_argument("--robot", metavar="NAME|FILE", help="time a robot's crossing task (the benchmark's crossing "
+                      "task 0 of seed 0 on it) instead of the paper scenario")
     perf.add_argument("--json", type=Path, help="write the result (every repeat, the targets) to this file")
 
     sub.add_parser("list", help="list the built-in scenarios and methods", description="List the scenarios and methods.")
@@ -326,16 +328,17 @@ def _robot_option(ref: str | None) -> str | None:
     if ref is None:
         return None
     from models.robot import RobotError, builtin_robots, is_robot_file, load_robot
-    if ref not in builtin_robots():
-        if not is_robot_file(ref):
-            raise ScenarioError(f"--robot {ref!r}: neither a built-in robot ({', '.join(builtin_robots())}) nor a robot "
-                                "file (.yaml)")
-        ref = str(Path(ref).expanduser().absolute())
-    try:
-        load_robot(ref)
-    except RobotError as e:
-        raise ScenarioError(f"--robot: {e}") from None
-    return ref
+    if ref in builtin_robots():
+        return ref
+    path = Path(ref).expanduser().absolute()
+    if not path.is_file():
+        raise ScenarioError(f"--robot {ref!r}: neither a built-in robot ({', '.join(builtin_robots())}) nor a file")
+    if is_robot_file(ref):
+        try:
+            load_robot(str(path))
+        except RobotError as e:
+            raise ScenarioError(f"--robot: {e}") from None
+    return str(path)  # a robot file, or model directives / URDF / SDFormat of both arms
 
 
 def run_bench_cli(args) -> int:
@@ -403,7 +406,7 @@ def run_perf_cli(args) -> int:
     if args.repeat < 1:
         raise ScenarioError("--repeat must be at least 1")
     _writable(args.json, "--json")
-    result = perf.run_perf(args.repeat)
+    result = perf.run_perf(args.repeat, robot=_robot_option(args.robot))
     print(f"machine: {result['machine']}")
     print(perf.markdown(result))
     if args.json:

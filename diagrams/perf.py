@@ -1,5 +1,5 @@
-"""The speed benchmark (`python run_sim.py perf`): every method on `paper`, in one process, after a
-warm-up, repeated; medians with their spread, and the ratios the project's speed targets name:
+"""The speed benchmark (`python run_sim.py perf [--robot R]`): every method on `paper` (or on a
+robot's crossing task, `scenario_of`), in one process, after a warm-up, repeated; medians with their spread, and the ratios the project's speed targets name:
 
   1. the update (time inside the update callback) of vp_apf, t_apf and vp_apf_plus: median ≤ 25 µs,
      p99 ≤ 100 µs;
@@ -45,10 +45,24 @@ FLOOR = "floor[vp_apf]"
 RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
 
 
-def _one(name: str, which: str, duration: float | None = None, recorded=None) -> dict:
-    """The metrics of one of RUNS (`which`) on scenario `name`."""
+def scenario_of(name: str = "paper", robot: str | None = None):
+    """The scenario perf times: a built-in scenario, or for `robot` (a built-in robot, a robot file or
+    a model file of both arms) the benchmark's crossing task 0 of seed 0 on it (`diagrams.bench`: the
+    task the built-in *_crossing scenarios hold)."""
+    if robot is None:
+        return load_scenario(name)
+    from diagrams.bench import _Sampler, bench_base, make_task, task_scenario
+    base = bench_base(robot, load_scenario("paper").duration)
+    task = make_task(_Sampler(base), 0, "crossing", 0)
+    return task_scenario(base, task, "vp_apf")
+
+
+def _one(scenario, which: str, duration: float | None = None, recorded=None) -> dict:
+    """The metrics of one of RUNS (`which`) on `scenario` (a Scenario, not changed)."""
+    import copy
+
     from diagrams.simulation import build_replay, run
-    sc = load_scenario(name)
+    sc = copy.deepcopy(scenario)
     if which == REPLAY:
         with build_replay(sc, *recorded) as sim:
             return sim.run(duration)
@@ -108,10 +122,12 @@ def _stats(xs) -> dict:
             "max": round(float(a.max()), 4), "runs": [round(float(x), 4) for x in a]}
 
 
-def _record_vp_apf(scenario: str):
+def _record_vp_apf(scenario):
     """(times, desired states) of one vp_apf run: the motion `replay[vp_apf]` repeats."""
+    import copy
+
     from diagrams.simulation import run
-    sc = load_scenario(scenario)
+    sc = copy.deepcopy(scenario)
     sc.method = "vp_apf"
 
     def desired(sim, metrics):
@@ -120,7 +136,10 @@ def _record_vp_apf(scenario: str):
     return run(sc, then=desired)
 
 
-def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) -> dict:
+def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, robot: str | None = None) -> dict:
+    """`scenario` (a built-in name), or `robot`'s crossing task (`scenario_of`), timed."""
+    name = scenario if robot is None else f"crossing task 0 of seed 0 on {robot}"
+    scenario = scenario_of(scenario, robot)
     recorded = _record_vp_apf(scenario)
     for m in RUNS:  # warm-up: imports, first-call costs, caches
         _one(scenario, m, duration=0.5, recorded=recorded)
@@ -134,7 +153,7 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
                 shown.set_postfix_str(f"repeat {r + 1}/{repeat} {m}")
                 runs[m].append(_one(scenario, m, recorded=recorded))
                 shown.update(1)
-    out = {"scenario": scenario, "repeat": repeat,
+    out = {"scenario": name, "robot": robot or "paper", "repeat": repeat,
            "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version()},
            "methods": {}}
@@ -167,7 +186,7 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True) ->
         op, bound = t["target"].split()
         t["met"] = bool(t["value"] <= float(bound))
     # Not targets: how the closed loop's wall time splits (per control update of the run).
-    n_updates = round(load_scenario(scenario).duration / load_scenario(scenario).control_period)
+    n_updates = round(scenario.duration / scenario.control_period)
     out["split"] = {
         "wall_replay_over_hold": round(rp["wall_time_s"]["median"] / ho["wall_time_s"]["median"], 3),
         "wall_vp_apf_over_hold": round(vp["wall_time_s"]["median"] / ho["wall_time_s"]["median"], 3),
