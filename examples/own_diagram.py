@@ -1,6 +1,6 @@
 """VP-APF in a diagram of your own: your plant, Drake's InverseDynamicsController, the law in between.
 
-    python examples/own_diagram.py
+    python examples/own_diagram.py [t_apf | vp_apf | vp_apf_plus]
 """
 
 import sys
@@ -15,7 +15,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from diagrams.diffik_qp import make_collision_checker  # noqa: E402
 from diagrams.law import add_avoidance_law  # noqa: E402
+from diagrams.scenario import Scenario  # noqa: E402
+
+method = sys.argv[1] if len(sys.argv) > 1 else "vp_apf"
 
 builder = DiagramBuilder()
 plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001), builder)
@@ -27,8 +31,9 @@ plant.Finalize()
 # The crossing task: the end-effectors swap depths side by side, d = 0.1 m.
 q0 = np.array([-0.6739, -0.1032, 1.6818, -0.6883, -0.8204, 0.2519, 1.1868, 0.3537, -0.7778, -0.2406, 0.3718, 0.0684])
 goals = [[0.75, 0.04, -0.2], [0.35, -0.04, -0.2]]
-law, ports = add_avoidance_law(builder, plant=plant, scene_graph=scene_graph, method="vp_apf", goals=goals,
-                               safety_distance=0.1, q0=q0)
+checker = make_collision_checker(Scenario())[0] if method == "vp_apf_plus" else None  # its planner's, same robot
+law, ports = add_avoidance_law(builder, plant=plant, scene_graph=scene_graph, method=method, goals=goals,
+                               safety_distance=0.1, q0=q0, collision_checker=checker)
 
 n = plant.num_velocities()  # every joint actuated: computed torque tracks the law's desired state
 controller = builder.AddSystem(InverseDynamicsController(plant, kp=[100.0] * n, ki=[0.0] * n, kd=[20.0] * n,

@@ -146,15 +146,24 @@ class TestOwnDiagram(unittest.TestCase):
         import subprocess
         import sys
         root = Path(__file__).resolve().parent.parent
-        r = subprocess.run([sys.executable, str(root / "examples" / "own_diagram.py")], capture_output=True,
-                           text=True, timeout=300)
-        self.assertEqual(r.returncode, 0, r.stderr[-2000:])
-        d, left, right = map(float, re.search(r"saw ([\d.]+) m .* errors ([\d.]+) and ([\d.]+) m", r.stdout).groups())
-        self.assertGreater(d, 0.1)
-        self.assertLess(max(left, right), 0.005)
+        for method in ("vp_apf", "vp_apf_plus"):
+            with self.subTest(method):
+                r = subprocess.run([sys.executable, str(root / "examples" / "own_diagram.py"), method],
+                                   capture_output=True, text=True, timeout=300)
+                self.assertEqual(r.returncode, 0, r.stderr[-2000:])
+                d, left, right = map(float, re.search(r"saw ([\d.]+) m .* errors ([\d.]+) and ([\d.]+) m",
+                                                      r.stdout).groups())
+                self.assertGreater(d, 0.1)
+                self.assertLess(max(left, right), 0.005)
 
     def test_an_unknown_method_is_refused(self):
         from diagrams.law import add_avoidance_law
-        with self.assertRaisesRegex(ValueError, "method must be one of t_apf, vp_apf, got 'quintic'"):
+        with self.assertRaisesRegex(ValueError, "method must be one of t_apf, vp_apf, vp_apf_plus, got 'quintic'"):
             add_avoidance_law(None, plant=None, scene_graph=None, method="quintic", goals=[[0, 0, 0]] * 2,
+                              safety_distance=0.1, q0=[])
+
+    def test_vp_apf_plus_needs_its_planners_checker(self):
+        from diagrams.law import add_avoidance_law
+        with self.assertRaisesRegex(ValueError, "vp_apf_plus, and only it, takes a collision_checker"):
+            add_avoidance_law(None, plant=None, scene_graph=None, method="vp_apf_plus", goals=[[0, 0, 0]] * 2,
                               safety_distance=0.1, q0=[])
