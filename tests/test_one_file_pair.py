@@ -1,9 +1,9 @@
-"""One URDF holding both arms, the way bimanual robots ship: each arm given by its base and
-end-effector frames, a torso joint and a finger joint per arm held by their PIDs and left out of the
-laws, no transmissions anywhere; and the refusals of a bad arm description, one line each."""
+"""One URDF holding both arms, the way bimanual robots ship (examples/one_file_pair: the paper's arm
+twice on a chest turned by a waist joint, a prismatic finger on each arm, no transmissions): each arm
+given by its base and end-effector frames, the waist and the fingers held by their PIDs and left out
+of the laws; and the refusals of a bad arm description, one line each."""
 
 import json
-import re
 import tempfile
 import unittest
 from pathlib import Path
@@ -12,55 +12,11 @@ import numpy as np
 import pytest
 
 from diagrams.scenario import Scenario
-from diagrams.station import arm_handles, held_joints, make_plant
-from models.dh import default_dual_arm
-from models.generate import arm_urdf
+from diagrams.station import held_joints, make_plant
 from tests.in_process import run_main
 
 
-def both_arms_urdf() -> str:
-    """The paper's arm twice in one URDF: `waist` (revolute, to be held) carries `chest`, each arm's
-    `S_link0` is welded to the chest at its shoulder, and a prismatic finger (`S_finger`) hangs on
-    each arm's link 6. No transmissions: Drake adds no actuators."""
-    spec = default_dual_arm()
-    body = []
-    for side in ("left", "right"):
-        text = arm_urdf(spec.arm)
-        text = re.sub(r'<transmission.*?</transmission>\n', "", text, flags=re.S)
-        text = re.sub(r'(link|joint)(\d)', rf'{side}_\1\2', text)
-        text = text.replace('joint name="tool"', f'joint name="{side}_tool"')
-        inner = text[text.index("<link"):text.rindex("</robot>")]
-        X = spec.X_RB(side)
-        yaw = float(np.arctan2(X[1, 0], X[0, 0]))
-        body.append(inner + f'  <joint name="{side}_mount" type="fixed"><parent link="chest"/><child link="{side}_link0"/>'
-                    f'<origin xyz="{X[0, 3]} {X[1, 3]} {X[2, 3]}" rpy="0 0 {yaw}"/></joint>\n'
-                    f'  <link name="{side}_finger"><inertial><mass value="0.05"/><inertia ixx="1e-5" ixy="0" ixz="0" '
-                    f'iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>\n'
-                    f'  <joint name="{side}_finger_joint" type="prismatic"><parent link="{side}_link6"/>'
-                    f'<child link="{side}_finger"/><axis xyz="0 1 0"/><limit lower="0" upper="0.04" velocity="0.1" '
-                    f'effort="20"/></joint>\n')
-    return ('<?xml version="1.0"?>\n<robot name="both">\n  <link name="base"/>\n'
-            '  <link name="chest"><inertial><mass value="10"/><inertia ixx="0.5" ixy="0" ixz="0" iyy="0.5" iyz="0" '
-            'izz="0.5"/></inertial></link>\n'
-            '  <joint name="waist" type="revolute"><parent link="base"/><child link="chest"/><axis xyz="0 0 1"/>'
-            '<limit lower="-1" upper="1" velocity="1" effort="200"/></joint>\n' + "".join(body) + "</robot>\n")
-
-
-TASK = """robot: both.urdf
-left_model: both
-right_model: both
-left_base_frame: left_link0
-right_base_frame: right_link0
-left_ee_frame: left_link7
-right_ee_frame: right_link7
-q0_left: [0, 0, 0, 0, 0, 0]
-q0_right: [0, 0, 0, 0, 0, 0]
-goal_left: [0.5, 0.35, -0.3]
-goal_right: [0.5, -0.35, -0.3]
-safety_distance: 0.1
-duration: 3.0
-"""
-
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "one_file_pair"
 
 
 class TestOneFileWithBothArms(unittest.TestCase):
@@ -68,19 +24,16 @@ class TestOneFileWithBothArms(unittest.TestCase):
     def setUpClass(cls):
         cls.tmp = tempfile.TemporaryDirectory()
         cls.dir = Path(cls.tmp.name)
-        (cls.dir / "both.urdf").write_text(both_arms_urdf())
-        (cls.dir / "both.dmd.yaml").write_text("directives:\n- add_model:\n    name: both\n"
-                                               f"    file: file://{cls.dir / 'both.urdf'}\n"
-                                               "- add_weld:\n    parent: world\n    child: both::base\n")
-        cls.task = cls.dir / "task.yaml"
-        cls.task.write_text(TASK.replace("both.urdf", "both.dmd.yaml"))
+        cls.task = cls.dir / "task.yaml"  # the example's task, naming the example's robot by its path
+        cls.task.write_text((EXAMPLE / "task.yaml").read_text().replace(
+            "robot: both_arms.dmd.yaml", f"robot: {EXAMPLE / 'both_arms.dmd.yaml'}"))
 
     @classmethod
     def tearDownClass(cls):
         cls.tmp.cleanup()
 
     def scenario(self, **changes):
-        return Scenario(robot=str(self.dir / "both.dmd.yaml"), left_model="both", right_model="both",
+        return Scenario(robot=str(EXAMPLE / "both_arms.dmd.yaml"), left_model="both", right_model="both",
                         left_base_frame="left_link0", right_base_frame="right_link0",
                         left_ee_frame="left_link7", right_ee_frame="right_link7", **changes)
 

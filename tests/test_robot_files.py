@@ -192,3 +192,15 @@ class TestStableAtTheGoal(unittest.TestCase):
         metrics, moved = self.last_second_motion("apparent_inertia")
         self.assertFalse(metrics["reached"]["left"])
         self.assertGreater(moved["left"], 0.01)  # [m]: the limit cycle the derived mode removes
+
+
+class TestExamples(unittest.TestCase):
+    def test_the_dh_example_runs(self):
+        root = Path(__file__).resolve().parent.parent
+        rc, out, err = run_main("run", "--scenario-file", str(root / "examples" / "dh_robot" / "task.yaml"),
+                                "--method", "vp_apf_plus", "--duration", "0.5", "--format", "json")
+        self.assertEqual(rc, 0, err)
+        import json
+        m = json.loads(out)
+        self.assertEqual(m["backend"], "compiled")
+        self.assertFalse(m["collided"])
