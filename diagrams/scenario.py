@@ -48,7 +48,7 @@ class PidParams:
         mode: `apparent_inertia` (the gains above, Drake's PidController plus gravity feed-forward),
             `inverse_dynamics` (computed torque, Drake's InverseDynamicsController: k_p = ω², k_d = 2ζω
             on each joint's acceleration), or `auto`: apparent_inertia unless its gain scale c leaves the
-            modes a damping ratio ζ √c below 1/√2 (`station.pid_mode`; each run's JSON says which as
+            modes a damping ratio ζ √c below 1 (`station.pid_mode`; each run's JSON says which as
             `pid_mode`).
     """
 

@@ -536,20 +536,22 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
                           pid_inertia=M_diag, pid_gain_scale=gain_scale, pid_mode=mode, pid_mode_reason=why)
 
 
-RESONANCE_FREE_DAMPING = 1.0 / math.sqrt(2.0)  # the damping ratio from which a 2nd-order mode has no resonant peak
+CRITICAL_DAMPING = 1.0  # the least damping ratio at which a 2nd-order mode does not overshoot
 
 
 def pid_mode(pid, gain_scale: dict) -> tuple[str, str]:
     """(mode, why) of the joint PIDs: `pid.mode`, or for `auto` the apparent-inertia PIDs where every
-    group's gain scale c keeps a mode of the design inertia at least resonance-free, else computed
+    group's gain scale c keeps a mode of the design inertia critically damped at least, else computed
     torque (Drake's InverseDynamicsController).
 
     Scaling both gains by c (`pid_inertia_stable_everywhere`) scales a mode's damping ratio by √c:
-    k_d / (2 √(k_p m)) = ζ c m / (c^½ m) = ζ √c. Below 1/√2 the mode amplifies what excites it at
-    its frequency: with the Panda's gain scale 0.087 (ζ √c = 0.59) an arm that had reached its goal
-    swung ±0.13 rad at 2–3 Hz on its wrist for the rest of the run while the law's commands varied
-    by 0.01 rad (holding that same pose alone was steady); computed torque gives every mode ζ and ω
-    at every pose. Held joints (`held_joints`) take computed torque too: an apparent-inertia PID counts
+    k_d / (2 √(k_p m)) = ζ c m / (c^½ m) = ζ √c. Below 1 the joint overshoots what the law commands,
+    and the law, which integrates its command from the measured state, closes a loop around that
+    overshoot: on the Panda pair, arms that had reached their goals swung there for the rest of the
+    run at ζ √c = 0.59 (±0.13 rad at 2–3 Hz on the wrist, while the law's commands varied by 0.01
+    rad; holding that pose alone was steady) and at 0.74 (±0.06 rad at 1.2 Hz), and not at 0.84;
+    computed torque gives every mode ζ and ω at every pose. (The paper arm's scale is 0.46 or more
+    on every benchmark task of seeds 0 and 1, ζ √c ≥ 1.36.) Held joints (`held_joints`) take computed torque too: an apparent-inertia PID counts
     on the other joints being free, and a waist joint under both arms yielded 0.13 rad to their
     reactions in 1 s."""
     if pid.mode != "auto":
@@ -558,10 +560,10 @@ def pid_mode(pid, gain_scale: dict) -> tuple[str, str]:
         return "inverse_dynamics", "the robot has held joints: computed torque holds them against the arms' reactions"
     worst = min(gain_scale, key=gain_scale.get)
     zeta = pid.damping_ratio * math.sqrt(gain_scale[worst])
-    if zeta >= RESONANCE_FREE_DAMPING:
-        return "apparent_inertia", f"ζ √c = {zeta:.2f} ≥ 1/√2 on every arm"
+    if zeta >= CRITICAL_DAMPING:
+        return "apparent_inertia", f"ζ √c = {zeta:.2f} ≥ 1 on every arm"
     return "inverse_dynamics", (f"the {worst} arm's gain scale {gain_scale[worst]:.3g} leaves its modes a damping ratio "
-                                f"ζ √c = {zeta:.2f} < 1/√2")
+                                f"ζ √c = {zeta:.2f} < 1")
 
 
 def _add_apparent_inertia_pid(builder, plant, desired, groups, M_diag, pid) -> None:
