@@ -63,7 +63,8 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
     recipe.AddIngredient(DiffIk.JointCenteringCost(DiffIk.JointCenteringCost.Config(
         posture_gain=P.posture_gain, cartesian_axis_masks=masks)))
     recipe.AddIngredient(DiffIk.CollisionConstraint(DiffIk.CollisionConstraint.Config(
-        safety_distance=scenario.safety_distance, influence_distance=scenario.safety_distance + P.p1)))
+        safety_distance=scenario.safety_distance + P.margin,
+        influence_distance=scenario.safety_distance + P.margin + P.p1)))
     nq, nv = plant.num_positions(), plant.num_velocities()
     active = np.zeros(nv, dtype=bool)  # the arms' joints; held ones (fingers, a torso joint) stay put
     active[np.concatenate([a.v_indices for a in arms])] = True

@@ -125,6 +125,9 @@ class DiffIkParams:
         k_vx: K_VX, desired velocity = K_VX (goal − current)/Δt before the clamp.
         cartesian_qp_weight: weight of the end-effector least-squares cost.
         posture_gain: joint-centering gain towards the start posture (nullspace).
+        margin: [m], the constraint's distance above d (CollisionConstraint's safety_distance =
+            d + margin): the QP tracks its constraint with a lag, and a user sets it above the distance
+            that must hold (docs/benchmark.md: the fair margin, chosen by a sweep).
     """
 
     p1: float = 0.1
@@ -132,9 +135,10 @@ class DiffIkParams:
     k_vx: float = 1.0
     cartesian_qp_weight: float = 1.0
     posture_gain: float = 0.01
+    margin: float = 0.0
 
     def validate(self, prefix: str = "diffik_qp") -> None:
-        _check(self, prefix, nonneg=("posture_gain",), positive=("p1", "max_speed", "k_vx", "cartesian_qp_weight"))
+        _check(self, prefix, nonneg=("posture_gain", "margin"), positive=("p1", "max_speed", "k_vx", "cartesian_qp_weight"))
 
 
 LEADERS = ("auto", "left", "right")
