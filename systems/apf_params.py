@@ -127,7 +127,9 @@ class DiffIkParams:
         posture_gain: joint-centering gain towards the start posture (nullspace).
         margin: [m], the constraint's distance above d (CollisionConstraint's safety_distance =
             d + margin): the QP tracks its constraint with a lag, and a user sets it above the distance
-            that must hold (docs/benchmark.md: the fair margin, chosen by a sweep).
+            that must hold. 0.01 is the smallest of 0, 0.005, 0.01, 0.02, 0.03 with no safety violation
+            in any family of `bench --n 10 --seed 2 --methods diffik_qp --grid diffik_qp.margin=...`
+            (a seed no table uses; 0 broke d on every crossing task, 0.005 on 1 of 10 conflicting ones).
     """
 
     p1: float = 0.1
@@ -135,7 +137,7 @@ class DiffIkParams:
     k_vx: float = 1.0
     cartesian_qp_weight: float = 1.0
     posture_gain: float = 0.01
-    margin: float = 0.0
+    margin: float = 0.01
 
     def validate(self, prefix: str = "diffik_qp") -> None:
         _check(self, prefix, nonneg=("posture_gain", "margin"), positive=("p1", "max_speed", "k_vx", "cartesian_qp_weight"))

@@ -58,6 +58,47 @@ class TestTaskGenerator(unittest.TestCase):
         self.assertEqual(a, b)
 
 
+class TestRobotTasks(unittest.TestCase):
+    """bench --robot: the families' definitions on another robot's own workspace (the Panda pair's,
+    derived), deterministic per seed; the paper's pair keeps its own box."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.sampler = bench._Sampler(bench.bench_base("panda_pair", 10.0))
+
+    def test_the_paper_keeps_its_workspace_and_the_panda_derives_one(self):
+        np.testing.assert_array_equal(bench._Sampler(Scenario()).workspace[0], bench.WORKSPACE[0])
+        low, high = self.sampler.workspace
+        self.assertGreaterEqual(low[2], 0.0)  # above the table top
+        self.assertTrue(np.all(high - low > 0.2))  # [m]: a box both arms reach, not a sliver
+        self.assertEqual(self.sampler.radius, 0.045)  # the Panda's wrist capsule ends at E
+
+    def test_robot_tasks_are_what_they_claim_and_deterministic(self):
+        s, d = self.sampler, bench.SAFETY_DISTANCE
+        for fam in bench.FAMILIES:
+            with self.subTest(fam):
+                task = bench.make_task(s, 5, fam, 0)
+                self.assertEqual(len(task["q0_left"]), 7)
+                q0 = np.r_[task["q0_left"], task["q0_right"]]
+                self.assertGreaterEqual(s.f.distance(q0), d)
+                goals = [np.array(task["goal_left"]), np.array(task["goal_right"])]
+                if fam == "conflicting":
+                    self.assertLess(np.linalg.norm(goals[0] - goals[1]), d + 2 * s.radius)
+                else:
+                    for g in goals:
+                        self.assertTrue(np.all(g >= s.workspace[0]) and np.all(g <= s.workspace[1]))
+                    m = s.straight_path_min_distance(q0, s.ik_goal(q0, goals))
+                    self.assertGreaterEqual(m, d) if fam == "free" else self.assertLess(m, 0.0)
+                self.assertEqual(task, bench.make_task(bench._Sampler(bench.bench_base("panda_pair", 10.0)), 5, fam, 0))
+
+    def test_a_bad_robot_is_one_line(self):
+        r = subprocess.run([sys.executable, str(ROOT / "run_sim.py"), "bench", "--robot", "no_such_pair", "--n", "1"],
+                           capture_output=True, text=True, timeout=120)
+        self.assertEqual(r.returncode, 2)
+        self.assertEqual(r.stderr.strip(), "error: --robot 'no_such_pair': neither a built-in robot (panda_pair, "
+                                           "ur5e_pair) nor a file")
+
+
 class TestSettings(unittest.TestCase):
     def test_settings_are_typed_and_checked(self):
         s = bench.parse_settings(["vp_apf_plus.plan=false", "vp_apf_plus.circulation=0.5", "vp_apf_plus.leader=left"])
