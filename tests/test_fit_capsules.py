@@ -88,7 +88,7 @@ class TestMeshRobot(unittest.TestCase):
             self.assertLessEqual(c.distance(points).max(), c.radius + 1e-9, name)
 
     def test_the_fitted_robot_runs_on_the_compiled_path(self):
-        rc, out, err = run_main_fit(str(self.dir / "arm.urdf"))
+        rc, out, err = run_main(str(self.dir / "arm.urdf"), main=main)
         self.assertEqual(rc, 0, err)
         fitted = self.dir / "fitted.dmd.yaml"
         fitted.write_text(self.mesh_directives.read_text().replace("/arm.urdf", "/arm_capsules.urdf"))
@@ -100,17 +100,9 @@ class TestMeshRobot(unittest.TestCase):
                 self.assertEqual(json.loads(out)["backend"], backend)
 
     def test_a_urdf_without_meshes_is_one_line(self):
-        rc, _, err = run_main_fit(str(ROOT / "models" / "ur5e_pair" / "arm.urdf"), "--out", str(self.dir / "x.urdf"))
+        rc, _, err = run_main(str(ROOT / "models" / "ur5e_pair" / "arm.urdf"), "--out", str(self.dir / "x.urdf"),
+                              main=main)
         self.assertEqual((rc, err.strip()), (2, "error: arm.urdf has no link with a mesh: nothing to fit"))
-
-
-def run_main_fit(*argv):
-    import contextlib
-    import io
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
 
 
 if __name__ == "__main__":

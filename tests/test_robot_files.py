@@ -10,6 +10,7 @@ import numpy as np
 from diagrams.scenario import Scenario
 from diagrams.station import make_plant
 from models.generate import PACKAGE_DIR, robot_package
+from models.generate import main as generate_main
 from models.robot import builtin_robots, load_robot
 from tests.in_process import run_main
 
@@ -118,7 +119,7 @@ class TestRobotFile(unittest.TestCase):
 
     def test_generate_writes_a_package_drake_loads(self):
         (self.dir / "robot.yaml").write_text(GOOD)
-        rc, out, err = run_main_generate(str(self.dir / "robot.yaml"), "--out", str(self.dir / "pkg"))
+        rc, out, err = run_main(str(self.dir / "robot.yaml"), "--out", str(self.dir / "pkg"), main=generate_main)
         self.assertEqual(rc, 0, err)
         self.assertEqual(sorted(p.name for p in (self.dir / "pkg").iterdir()),
                          ["arm.urdf", "dual_arm.dmd.yaml", "package.xml"])
@@ -142,24 +143,9 @@ class TestRobotFile(unittest.TestCase):
                 rc, _, err = run_main("run", "--scenario-file", str(task), "--duration", "0.05")
                 self.assertEqual(rc, 2, err)
                 self.assertEqual(err.strip(), f"error: bad robot file robot.yaml: {message}")
-                rc, _, err = run_main_generate(str(self.dir / "robot.yaml"), "--out", str(self.dir / "pkg"))
+                rc, _, err = run_main(str(self.dir / "robot.yaml"), "--out", str(self.dir / "pkg"), main=generate_main)
                 self.assertEqual(rc, 2, err)
                 self.assertEqual(err.strip(), f"error: bad robot file robot.yaml: {message}")
-
-
-def run_main_generate(*argv):
-    import contextlib
-    import io
-
-    from models.generate import main
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
-
-
-if __name__ == "__main__":
-    unittest.main()
 
 
 class TestStableAtTheGoal(unittest.TestCase):
@@ -204,3 +190,7 @@ class TestExamples(unittest.TestCase):
         m = json.loads(out)
         self.assertEqual(m["backend"], "compiled")
         self.assertFalse(m["collided"])
+
+
+if __name__ == "__main__":
+    unittest.main()
