@@ -81,7 +81,8 @@ def _resolve(filename: str, urdf: Path) -> Path:
             if (folder / "package.xml").is_file():
                 packages.AddPackageXml(str(folder / "package.xml"))
         if not packages.Contains(package):
-            raise FitError(f"{urdf.name}: mesh {filename!r}: no package {package!r} in a package.xml beside or above it")
+            raise FitError(f"{urdf.name}: mesh {filename!r}: no package {package!r} in a package.xml beside or "
+                           "above it")
         return Path(packages.GetPath(package)) / rest
     path = Path(filename)
     return path if path.is_absolute() else urdf.parent / path
@@ -99,7 +100,8 @@ def _mesh_points(element, urdf: Path) -> np.ndarray | None:
     try:
         loaded = trimesh.load(str(path), force="mesh")
     except Exception as e:  # trimesh raises many kinds for a file it cannot read
-        raise FitError(f"{urdf.name}: cannot read mesh {path.name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise FitError(f"{urdf.name}: cannot read mesh {path.name}: {why}") from None
     vertices = np.asarray(loaded.vertices, dtype=float)
     if len(vertices) < 4:
         raise FitError(f"{urdf.name}: mesh {path.name} has {len(vertices)} vertices")

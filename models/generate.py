@@ -218,8 +218,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("robot", nargs="?", help="a robot file (YAML, models/robot.py) or a built-in robot's name "
                         f"({', '.join(builtin_robots())}); none: the paper's pair")
-    parser.add_argument("--out", type=Path, help="the folder to write the package into (default: models/vp_apf_dual_arm, "
-                        "models/NAME for a built-in robot, else a folder named after the robot file beside it)")
+    parser.add_argument("--out", type=Path, help="the folder to write the package into (default: "
+                        "models/vp_apf_dual_arm, models/NAME for a built-in robot, else a folder named after the "
+                        "robot file beside it)")
     parser.add_argument("--package", help="package name (default: vp_apf_dual_arm, or the robot file's name)")
     args = parser.parse_args(argv)
     files = None

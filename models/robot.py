@@ -245,7 +245,8 @@ def arm_spec(arm: ArmTable) -> ArmSpec:
 
 def _pose(base: BasePose) -> np.ndarray:
     from pydrake.math import RigidTransform, RollPitchYaw
-    return RigidTransform(RollPitchYaw(np.radians(base.rpy_deg)), np.asarray(base.translation, dtype=float)).GetAsMatrix4()
+    X = RigidTransform(RollPitchYaw(np.radians(base.rpy_deg)), np.asarray(base.translation, dtype=float))
+    return X.GetAsMatrix4()
 
 
 def dual_arm_spec(robot: RobotFile) -> DualArmSpec:
@@ -258,7 +259,8 @@ def dual_arm_spec(robot: RobotFile) -> DualArmSpec:
         t = robot.torso
         x, y, z = t.size
         spec.torso_size, spec.torso_center, spec.torso_mass = list(t.size), list(t.center), t.mass
-        spec.torso_inertia = [t.mass * (y * y + z * z) / 12, t.mass * (x * x + z * z) / 12, t.mass * (x * x + y * y) / 12]
+        spec.torso_inertia = [t.mass * (y * y + z * z) / 12, t.mass * (x * x + z * z) / 12,
+                              t.mass * (x * x + y * y) / 12]  # a solid box
     return spec
 
 
