@@ -32,11 +32,23 @@ class TestPerf(unittest.TestCase):
                                delta=1e-3)
         self.assertIn(f"| vp_apf | {vp['wall_time_s']['median']:.3f}", perf.markdown(r))
 
+    def test_a_robots_perf_task_is_its_builtin_crossing_scenario(self):
+        import numpy as np
+
+        from diagrams.scenario import load_scenario
+        for robot, name in (("ur5e_pair", "ur5e_crossing"), ("panda_pair", "panda_crossing")):
+            with self.subTest(robot):
+                timed, builtin = perf.scenario_of(robot=robot), load_scenario(name)
+                self.assertEqual(timed.robot, robot)
+                for key in ("q0_left", "q0_right", "goal_left", "goal_right"):
+                    np.testing.assert_allclose(getattr(timed, key), getattr(builtin, key), atol=5e-5)  # the file's rounding
+
     @pytest.mark.slow
     def test_floor_instrument_follows_vp_apfs_motion(self):
         # The floor replays vp_apf's desired state: the same motion, hence the same distances.
-        rec = perf._record_vp_apf("paper")
-        floor = perf._one("paper", perf.FLOOR, duration=2.0, recorded=rec)
+        paper = perf.scenario_of("paper")
+        rec = perf._record_vp_apf(paper)
+        floor = perf._one(paper, perf.FLOOR, duration=2.0, recorded=rec)
         from diagrams.scenario import load_scenario
         from diagrams.simulation import build_simulation
         vp = build_simulation(load_scenario("paper")).run(2.0)
