@@ -58,6 +58,7 @@ from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
+REPLAN_GOAL_MOVE = 0.01  # [m], a goal move above which the plan is remade (below: re-anchored)
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,17 @@ class Plan:
     def __post_init__(self):
         flags = (self.kind != "none", self.yielding, self.conflict)  # goal posture found, yielding arm, conflict
         object.__setattr__(self, "table", pack_plan(self.W, self.E, self.T, self.D, self.targets, flags))
+
+    def reanchored(self, goals) -> "Plan":
+        """The same plan ending at `goals`: each arm's end-effector path E and target shifted by its
+        goal's move, in proportion to the progress along the path (none at its start, all at its end);
+        a yielding arm keeps the posture it yields to. For goal moves too small to replan for."""
+        shift = np.asarray(goals, dtype=float) - self.goals
+        if self.yielding >= 0:
+            shift[self.yielding] = 0.0
+        ramp = np.linspace(0.0, 1.0, len(self.E)) if len(self.E) > 1 else np.ones(1)
+        return Plan(self.W, self.E + ramp[:, None, None] * shift, self.T, self.D, self.targets + shift,
+                    np.asarray(goals, dtype=float), self.yielding, self.conflict, self.kind)
 
 
 class VpApfPlusController(VpApfController):
@@ -238,7 +250,8 @@ class VpApfPlusController(VpApfController):
         mem[PLANNING_TIME] = time.perf_counter() - t0
 
     def _supervise(self, context, state):
-        """10 Hz: replan when the goals moved, when the watchdog fired, or when a yield is over."""
+        """10 Hz: replan when the goals moved more than REPLAN_GOAL_MOVE, when the watchdog fired, or when a
+        yield is over; re-anchor the plan's end to goals that moved less (`Plan.reanchored`)."""
         P = self._P
         plan = context.get_abstract_state(self._plan_index).get_value()
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
@@ -246,7 +259,11 @@ class VpApfPlusController(VpApfController):
         q = self._state_port.Eval(context)[:self._nq]
         t = context.get_time()
         new, leader = None, None
-        if np.abs(goals - plan.goals).max() > 0.01:
+        moved = np.abs(goals - plan.goals).max()
+        if 0.0 < moved <= REPLAN_GOAL_MOVE:
+            plan = plan.reanchored(goals)
+            state.get_mutable_abstract_state(self._plan_index).set_value(plan)
+        if moved > REPLAN_GOAL_MOVE:
             new = "goals"
         elif P.watchdog and mem[FLAG] > 0.0:
             new = "deadlock"

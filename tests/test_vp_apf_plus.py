@@ -197,6 +197,27 @@ class TestWatchdog(unittest.TestCase):
         np.testing.assert_array_equal(law.plan(ctx).goals, moved)
 
 
+    def test_a_small_goal_move_is_followed_without_a_replan(self):
+        """A goal moved by 8 mm (under the replan threshold) is reached: the plan's end is re-anchored."""
+        sc = crossing(duration=4.0)
+        sim = build_simulation(sc, goals_input=True)
+        law = sim.controller
+        root = sim.simulator.get_mutable_context()
+        ctx = law.GetMyMutableContextFromRoot(root)
+        goals = np.array([sc.goal_left, sc.goal_right], dtype=float)
+        law.GetInputPort("goals").FixValue(ctx, goals.ravel())
+        sim.simulator.Initialize()
+        sim.simulator.AdvanceTo(2.5)  # both arms at their goals (1.45 s on this task)
+        moved = goals + np.array([[0.008, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        law.GetInputPort("goals").FixValue(ctx, moved.ravel())
+        sim.simulator.AdvanceTo(4.0)
+        self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 0)
+        plant = sim.station.plant
+        pctx = plant.GetMyContextFromRoot(root)
+        for arm, goal in zip(sim.station.arms, moved):
+            self.assertLess(np.linalg.norm(arm.ee_frame.CalcPoseInWorld(pctx).translation() - goal), sc.goal_tolerance)
+
+
 class TestSwitches(unittest.TestCase):
     @pytest.mark.slow
     def test_each_switch_changes_the_run_in_its_direction(self):
