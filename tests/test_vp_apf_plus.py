@@ -178,16 +178,20 @@ class TestWatchdog(unittest.TestCase):
         self.assertEqual(state[YIELDING], -1)  # the yield ended and both arms replanned to their goals
         self.assertGreaterEqual(state[YIELDED], 0)
 
-    def test_moved_goals_replan(self):
-        """A law built with a goals port replans within one supervisory period when the goals move."""
-        sc = crossing(duration=1.0)
+    @staticmethod
+    def with_goals_port(sc):
+        """(simulation, law, the law's context, the goals) of `sc` built with a goals port, initialized."""
         sim = build_simulation(sc, goals_input=True)
         law = sim.controller
-        root = sim.simulator.get_mutable_context()
-        ctx = law.GetMyMutableContextFromRoot(root)
+        ctx = law.GetMyMutableContextFromRoot(sim.simulator.get_mutable_context())
         goals = np.array([sc.goal_left, sc.goal_right], dtype=float)
         law.GetInputPort("goals").FixValue(ctx, goals.ravel())
         sim.simulator.Initialize()
+        return sim, law, ctx, goals
+
+    def test_moved_goals_replan(self):
+        """A law built with a goals port replans within one supervisory period when the goals move."""
+        sim, law, ctx, goals = self.with_goals_port(crossing(duration=1.0))
         sim.simulator.AdvanceTo(0.25)
         self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 0)
         moved = goals + np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.0]])
@@ -196,17 +200,11 @@ class TestWatchdog(unittest.TestCase):
         self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 1)
         np.testing.assert_array_equal(law.plan(ctx).goals, moved)
 
-
     def test_a_small_goal_move_is_followed_without_a_replan(self):
         """A goal moved by 8 mm (under the replan threshold) is reached: the plan's end is re-anchored."""
         sc = crossing(duration=4.0)
-        sim = build_simulation(sc, goals_input=True)
-        law = sim.controller
+        sim, law, ctx, goals = self.with_goals_port(sc)
         root = sim.simulator.get_mutable_context()
-        ctx = law.GetMyMutableContextFromRoot(root)
-        goals = np.array([sc.goal_left, sc.goal_right], dtype=float)
-        law.GetInputPort("goals").FixValue(ctx, goals.ravel())
-        sim.simulator.Initialize()
         sim.simulator.AdvanceTo(2.5)  # both arms at their goals (1.45 s on this task)
         moved = goals + np.array([[0.008, 0.0, 0.0], [0.0, 0.0, 0.0]])
         law.GetInputPort("goals").FixValue(ctx, moved.ravel())
