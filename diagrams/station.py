@@ -456,6 +456,17 @@ def pid_inertia_stable_everywhere(plant, arms, inertia, q0, w: float, z: float, 
     return scaled, scales
 
 
+def least_damped_modes(plant, groups, inertia, q0) -> dict:
+    """For each group of PID joints, its least λ of M(q)⁻¹ diag(inertia) over q0 and the sampled poses
+    (`pid_pose_samples`): that mode's natural frequency is ω √λ and its damping ratio ζ √λ."""
+    Q = pid_pose_samples(groups, q0)
+    M = _mass_matrices(plant, Q)
+    return {g.name: float(np.linalg.eigvals(np.linalg.solve(
+        M[:, g.v_indices][:, :, g.v_indices], np.broadcast_to(np.diag(inertia[g.v_indices]),
+                                                             (len(M), len(g.v_indices), len(g.v_indices))))).real.min())
+            for g in groups}
+
+
 def check_pid_stability(M, M_diag, arms, scenario: Scenario) -> None:
     """Refuse a plant step at which the joint PIDs are unstable (`pid_time_step_bound`), at the start pose."""
     w, z = scenario.pid.bandwidth, scenario.pid.damping_ratio
@@ -515,7 +526,8 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
     M_diag, gain_scale = pid_inertia_stable_everywhere(plant, groups, M_diag, q0, w, z, scenario.plant_config.time_step)
 
     desired = builder.AddNamedSystem("desired_state", PassThrough(nq + nv))
-    mode, why = pid_mode(scenario.pid, gain_scale)
+    law_rate = max(scenario.vp_apf.zeta, scenario.vp_apf_plus.zeta)  # Eq 18's attraction rate [1/s]
+    mode, why = pid_mode(scenario.pid, gain_scale, least_damped_modes(plant, groups, M_diag, q0), law_rate)
     if mode == "inverse_dynamics":
         _add_inverse_dynamics_pid(builder, plant, desired, scenario.pid)
     else:
@@ -539,31 +551,42 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
 CRITICAL_DAMPING = 1.0  # the least damping ratio at which a 2nd-order mode does not overshoot
 
 
-def pid_mode(pid, gain_scale: dict) -> tuple[str, str]:
-    """(mode, why) of the joint PIDs: `pid.mode`, or for `auto` the apparent-inertia PIDs where every
-    group's gain scale c keeps a mode of the design inertia critically damped at least, else computed
-    torque (Drake's InverseDynamicsController).
+def pid_mode(pid, gain_scale: dict, least: dict, law_rate: float) -> tuple[str, str]:
+    """(mode, why) of the joint PIDs: `pid.mode`, or for `auto` the apparent-inertia PIDs where both
+    conditions below hold on every arm, else computed torque (Drake's InverseDynamicsController, which
+    gives every mode ω and ζ at every pose).
 
-    Scaling both gains by c (`pid_inertia_stable_everywhere`) scales a mode's damping ratio by √c:
-    k_d / (2 √(k_p m)) = ζ c m / (c^½ m) = ζ √c. Below 1 the joint overshoots what the law commands,
-    and the law, which integrates its command from the measured state, closes a loop around that
-    overshoot: on the Panda pair, arms that had reached their goals swung there for the rest of the
-    run at ζ √c = 0.59 (±0.13 rad at 2–3 Hz on the wrist, while the law's commands varied by 0.01
-    rad; holding that pose alone was steady) and at 0.74 (±0.06 rad at 1.2 Hz), and not at 0.84;
-    computed torque gives every mode ζ and ω at every pose. (The paper arm's scale is 0.46 or more
-    on every benchmark task of seeds 0 and 1, ζ √c ≥ 1.36.) Held joints (`held_joints`) take computed torque too: an apparent-inertia PID counts
-    on the other joints being free, and a waist joint under both arms yielded 0.13 rad to their
-    reactions in 1 s."""
+    1. ζ √c ≥ 1. Scaling both gains by c (`pid_inertia_stable_everywhere`) scales a mode's damping
+       ratio by √c: k_d / (2 √(k_p m)) = ζ c m / (c^½ m) = ζ √c. On the Panda pair, arms that had
+       reached their goals swung there for the rest of the run at ζ √c = 0.59 (±0.13 rad at 2–3 Hz on
+       the wrist, while the law's commands varied by 0.01 rad; holding that pose alone was steady) and
+       at 0.74, and not at 0.84.
+    2. The law's loop around the least damped joint mode is stable. A law integrates its command
+       q_d from the measured state at rate K (Eq 18's attraction, `law_rate`, 1/s) and sends q̇_d too;
+       a joint mode of natural frequency ω_m = ω √λ and damping ratio ζ_m = ζ √λ (λ the least of
+       `least_damped_modes`) tracks it as (2ζ_m ω_m s + ω_m²)/(s² + 2ζ_m ω_m s + ω_m²). The loop's
+       characteristic polynomial s³ + 2ζ_m ω_m s² + (ω_m² + 2Kζ_m ω_m) s + K ω_m² is Hurwitz iff
+       2ζ_m ω_m > K (1 − 4ζ_m²) (Routh). Coupled joints (the Panda's 1 and 3) leave modes with
+       ζ_m = 0.26 at start poses where c = 0.86: those arms arrived and left again. (At the default
+       ω = 60, ζ = 2 and K = 6 the bound is ζ_m > 0.267; the paper arm's least ζ_m over its sampled
+       poses is 0.295 or more on all 600 benchmark tasks of seeds 0 and 1.)
+    Held joints (`held_joints`) take computed torque too: an apparent-inertia PID counts on the other
+    joints being free, and a waist joint under both arms yielded 0.13 rad to their reactions in 1 s."""
     if pid.mode != "auto":
         return pid.mode, f"pid.mode: {pid.mode}"
     if "held" in gain_scale:  # a waist joint's apparent-inertia PID drifted 0.13 rad under the arms' reactions
         return "inverse_dynamics", "the robot has held joints: computed torque holds them against the arms' reactions"
     worst = min(gain_scale, key=gain_scale.get)
     zeta = pid.damping_ratio * math.sqrt(gain_scale[worst])
-    if zeta >= CRITICAL_DAMPING:
-        return "apparent_inertia", f"ζ √c = {zeta:.2f} ≥ 1 on every arm"
-    return "inverse_dynamics", (f"the {worst} arm's gain scale {gain_scale[worst]:.3g} leaves its modes a damping ratio "
-                                f"ζ √c = {zeta:.2f} < 1")
+    if zeta < CRITICAL_DAMPING:
+        return "inverse_dynamics", (f"the {worst} arm's gain scale {gain_scale[worst]:.3g} leaves its modes a damping "
+                                    f"ratio ζ √c = {zeta:.2f} < 1")
+    for name, lam in least.items():
+        z_m, w_m = pid.damping_ratio * math.sqrt(max(lam, 0.0)), pid.bandwidth * math.sqrt(max(lam, 0.0))
+        if not 2.0 * z_m * w_m > law_rate * (1.0 - 4.0 * z_m * z_m):
+            return "inverse_dynamics", (f"the {name} arm's least damped joint mode (ζ_m = {z_m:.2f}, ω_m = {w_m:.1f} "
+                                        f"rad/s) cannot carry the law's rate {law_rate:g} 1/s")
+    return "apparent_inertia", f"ζ √c = {zeta:.2f} ≥ 1 on every arm, and every arm's least damped mode carries the law"
 
 
 def _add_apparent_inertia_pid(builder, plant, desired, groups, M_diag, pid) -> None:
