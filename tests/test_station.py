@@ -181,3 +181,26 @@ class TestSampling(unittest.TestCase):
             self.assertAlmostEqual(tel[column, k + 1], expected, delta=1e-12)
             moved = max(moved, abs(tel[column, k + 1] - tel[column, k]))
         self.assertGreater(moved, 1e-3)  # the arm moves: a one-step-late read would not pass
+
+
+class TestPidMode(unittest.TestCase):
+    """`station.pid_mode`'s two derived conditions (ζ √c ≥ 1; the law's loop around the least damped
+    joint mode is Hurwitz, 2 ζ_m ω_m > K (1 − 4 ζ_m²)) at the defaults ω = 60, ζ = 2, K = 6."""
+
+    def mode(self, c=1.0, zeta_m=0.5, held=False, law_rate=6.0):
+        from diagrams.scenario import PidParams
+        from diagrams.station import pid_mode
+        scales = {"left": 1.0, "right": c, **({"held": 1.0} if held else {})}
+        lam = (zeta_m / 2.0) ** 2  # ζ_m = ζ √λ
+        return pid_mode(PidParams(), scales, {"left": 1.0, "right": lam}, law_rate)[0]
+
+    def test_the_bounds(self):
+        self.assertEqual(self.mode(), "apparent_inertia")
+        self.assertEqual(self.mode(c=0.24), "inverse_dynamics")  # ζ √c = 0.98
+        self.assertEqual(self.mode(c=0.26), "apparent_inertia")  # 1.02
+        # Routh at K = 6, ω_m = 30 ζ_m: 2 ζ_m ω_m = 60 ζ_m² > 6 (1 − 4 ζ_m²)  <=>  ζ_m > 0.2673
+        self.assertEqual(self.mode(zeta_m=0.26), "inverse_dynamics")
+        self.assertEqual(self.mode(zeta_m=0.28), "apparent_inertia")
+        self.assertEqual(self.mode(zeta_m=0.28, law_rate=12.0), "inverse_dynamics")  # a faster law needs more
+        self.assertEqual(self.mode(zeta_m=0.5, law_rate=1e6), "apparent_inertia")  # ζ_m ≥ 1/2: any rate
+        self.assertEqual(self.mode(held=True), "inverse_dynamics")
