@@ -152,14 +152,15 @@ def _capsule_radius(f) -> float:
     """The radius r of the capsule that ends at each arm's end-effector point (the conflicting family's
     proof): the proximity geometry of the end-effector's body, or of the nearest body above it that
     has one; the larger of the two arms'."""
+    from diagrams.station import parent_joints
     plant, inspector = f.plant, f.scene_graph.model_inspector()
-    parent = {int(plant.get_joint(j).child_body().index()): plant.get_joint(j).parent_body()
-              for j in plant.GetJointIndices()}
+    parent = parent_joints(plant)
     radii = []
     for arm in f.arms:
         body = arm.ee_frame.body()
         while body is not None and not plant.GetCollisionGeometriesForBody(body):
-            body = parent.get(int(body.index()))
+            joint = parent.get(body.index())
+            body = None if joint is None else joint.parent_body()
         if body is not None:
             radii += [float(inspector.GetShape(g).radius()) for g in plant.GetCollisionGeometriesForBody(body)
                       if hasattr(inspector.GetShape(g), "radius")]

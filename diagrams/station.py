@@ -136,17 +136,11 @@ def arm_handles(plant, scenario: Scenario) -> tuple[ArmHandles, ArmHandles]:
         if len(joints) < 3:  # Algorithm 1 disturbs joints 1–3
             raise ScenarioError(f"{side} arm has {len(joints)} single-DOF joints between its base and "
                                 f"{ee_name!r}; the laws need at least 3")
-        arms.append(ArmHandles(
-            name=side, instance=instance, ee_frame=ee_frame,
-            q_indices=np.array([j.position_start() for j in joints]),
-            v_indices=np.array([j.velocity_start() for j in joints]),
-            q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
-            q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
-            v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]),
-            body_indices=_arm_bodies(plant, joints[0].parent_body() if base is None else base)))
+        arms.append(_joint_group(side, joints, instance=instance, ee_frame=ee_frame,
+                                 body_indices=_arm_bodies(plant, joints[0].parent_body() if base is None else base)))
     shared = set(arms[0].body_indices) & set(arms[1].body_indices)
     if shared:  # name the shared body nearest the root: the part both arms hang from
-        parent = {b: j.parent_body().index() for b, j in _parent_joints(plant).items()}
+        parent = {b: j.parent_body().index() for b, j in parent_joints(plant).items()}
         top = [b for b in sorted(shared, key=int) if parent.get(b) not in shared]
         name = plant.get_body(top[0]).name()
         raise ScenarioError(f"the two arms share body {name!r}: give each arm's base (left_base_frame, "
@@ -154,14 +148,24 @@ def arm_handles(plant, scenario: Scenario) -> tuple[ArmHandles, ArmHandles]:
     return tuple(arms)
 
 
-def _parent_joints(plant) -> dict:
+def _joint_group(name: str, joints, *, instance, ee_frame, body_indices) -> ArmHandles:
+    """ArmHandles of single-DOF `joints` (an arm's, or the held ones)."""
+    return ArmHandles(name=name, instance=instance, ee_frame=ee_frame,
+                      q_indices=np.array([j.position_start() for j in joints]),
+                      v_indices=np.array([j.velocity_start() for j in joints]),
+                      q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
+                      q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
+                      v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]), body_indices=body_indices)
+
+
+def parent_joints(plant) -> dict:
     """{child body index: the joint that carries it} of a finalized plant."""
     return {plant.get_joint(j).child_body().index(): plant.get_joint(j) for j in plant.GetJointIndices()}
 
 
 def _joint_path(plant, base, ee_frame, side: str) -> list:
     """The moving joints from `base` (a body; None: the world) down to `ee_frame`'s body, base first."""
-    parent_joint, body, path = _parent_joints(plant), ee_frame.body(), []
+    parent_joint, body, path = parent_joints(plant), ee_frame.body(), []
     stop = plant.world_body().index() if base is None else base.index()
     while body.index() != stop:
         joint = parent_joint.get(body.index())
@@ -258,12 +262,7 @@ def held_group(plant, arms) -> tuple:
     joints = held_joints(plant, arms)
     if not joints:
         return ()
-    return (ArmHandles(name="held", instance=None, ee_frame=None,
-                       q_indices=np.array([j.position_start() for j in joints]),
-                       v_indices=np.array([j.velocity_start() for j in joints]),
-                       q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
-                       q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
-                       v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]), body_indices=()),)
+    return (_joint_group("held", joints, instance=None, ee_frame=None, body_indices=()),)
 
 
 def initial_positions(plant, arms, scenario: Scenario) -> np.ndarray:
