@@ -5,7 +5,10 @@ robot's crossing task, `scenario_of`), in one process, after a warm-up, repeated
      p99 ≤ 100 µs;
   2. the law's share of the loop: wall(vp_apf) ≤ 1.1 × wall(replay[vp_apf]);
   3. vp_apf's update ≤ 0.15 × diffik_qp's (Drake's QP peer);
-  4. vp_apf_plus's update ≤ 1.5 × vp_apf's (its components cost at most half of the law again).
+  4. vp_apf_plus's update ≤ 1.5 × vp_apf's (its components cost at most half of the law again);
+  5. with `--robot`: each law's update on the robot ≤ 1.5 × the same law's on the paper arm, both on
+     the benchmark's crossing task 0 of seed 0 of their own workspace, timed in the same repeats
+     (`paper_arm[...]`).
 
 Each target's verdict is from the medians over the repeats; `best_runs_value` gives the same from
 each method's best repeat (interference only adds time: on a VM whose speed drifts, the two differ),
@@ -43,6 +46,9 @@ VARIANTS = {"vp_apf[pair_band=.inf]": ("vp_apf", "pair_band", math.inf),
 REPLAY = "replay[vp_apf]"
 FLOOR = "floor[vp_apf]"
 RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
+# With `--robot`: the laws on the paper arm's own crossing task 0 of seed 0, timed in the same repeats
+# (the robot's update cost against the paper arm's, on the same task family and the same machine state).
+PAPER_ARM = {f"paper_arm[{m}]": m for m in ("vp_apf", "t_apf", "vp_apf_plus")}
 
 
 def scenario_of(name: str = "paper", robot: str | None = None):
@@ -51,6 +57,11 @@ def scenario_of(name: str = "paper", robot: str | None = None):
     task the built-in *_crossing scenarios hold)."""
     if robot is None:
         return load_scenario(name)
+    return crossing_task_0(robot)
+
+
+def crossing_task_0(robot: str | None):
+    """The benchmark's crossing task 0 of seed 0 on `robot` (None: the paper arm), as a scenario."""
     from diagrams.bench import _Sampler, bench_base, make_task, task_scenario
     base = bench_base(robot, load_scenario("paper").duration)
     task = make_task(_Sampler(base), 0, "crossing", 0)
@@ -141,17 +152,23 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, ro
     name = scenario if robot is None else f"crossing task 0 of seed 0 on {robot}"
     scenario = scenario_of(scenario, robot)
     recorded = _record_vp_apf(scenario)
-    for m in RUNS:  # warm-up: imports, first-call costs, caches
-        _one(scenario, m, duration=0.5, recorded=recorded)
-    runs = {m: [] for m in RUNS}
+    jobs = {m: (scenario, m) for m in RUNS}
+    if robot is not None:
+        paper_arm = crossing_task_0(None)
+        jobs.update({label: (paper_arm, m) for label, m in PAPER_ARM.items()})
+    labels = tuple(jobs)
+    for sc, m in jobs.values():  # warm-up: imports, first-call costs, caches
+        _one(sc, m, duration=0.5, recorded=recorded)
+    runs = {m: [] for m in labels}
     from diagrams.progress import progress as bar
-    with bar(repeat * len(RUNS), "run", progress, desc="perf") as shown:
+    with bar(repeat * len(labels), "run", progress, desc="perf") as shown:
         for r in range(repeat):
             # Interleaved, and in an order rotated every repeat, so that drifts of the machine (this
             # VM's speed wanders by up to 2× over minutes) hit every method alike.
-            for m in RUNS[r % len(RUNS):] + RUNS[:r % len(RUNS)]:
-                shown.set_postfix_str(f"repeat {r + 1}/{repeat} {m}")
-                runs[m].append(_one(scenario, m, recorded=recorded))
+            for label in labels[r % len(labels):] + labels[:r % len(labels)]:
+                shown.set_postfix_str(f"repeat {r + 1}/{repeat} {label}")
+                sc, m = jobs[label]
+                runs[label].append(_one(sc, m, recorded=recorded))
                 shown.update(1)
     out = {"scenario": name, "robot": robot or "paper", "repeat": repeat,
            "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
@@ -180,6 +197,10 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, ro
             round(vp["step_median_us"][stat] / dq["step_median_us"][stat], 3), "<= 0.15")
         values["step_vp_apf_plus_over_vp_apf"] = (
             round(plus["step_median_us"][stat] / vp["step_median_us"][stat], 3), "<= 1.5")
+        for label, m in PAPER_ARM.items():  # a robot's update against the paper arm's (`--robot`)
+            if label in M:
+                values[f"step_{m}_over_paper_arm"] = (
+                    round(M[m]["step_median_us"][stat] / M[label]["step_median_us"][stat], 3), "<= 1.5")
         for name, (value, bound) in values.items():
             out["targets"].setdefault(name, {"target": bound})[key] = value
     for t in out["targets"].values():
