@@ -168,6 +168,7 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     simulated = f"{m['sim_time_s']:.1f}" if m["sim_time_s"] >= 1.0 else f"{m['sim_time_s']:.3g}"  # 0.05 s, not 0.1
     lines.append(("iterations", f"{m['iterations']} ({simulated} s simulated in {m['wall_time_s']:.2f} s"
                   + (f", update {step['median']:.0f} µs median" if step else "")
+                  + (" with the kernels interpreted" if m.get("kernels") == "python" else "")
                   + (f", planning {m['planning_time_s']:.2f} s" if m.get("planning_time_s") is not None else "") + ")"))
     note = pid_note(m)
     if note:
@@ -315,6 +316,9 @@ def run_compare(args) -> int:
     for m, note in ((m, pid_note(m)) for m in rows):
         if note:
             print(f"note: {m['method']}: joint PIDs {note}")
+    if any(m.get("kernels") == "python" for m in rows):
+        print("note: the laws' kernels ran interpreted (they compile in the background on a first run): "
+              "their wall times are Python's, their results the same")
     if args.json:
         _write_json(args.json, {"scenario": name, "runs": rows})
     for f in [*plot_compare(traces, args.plots or Path("out"), name), *replays]:
@@ -364,6 +368,8 @@ def run_bench_cli(args) -> int:
     _writable(args.json, "--json")
     _writable(args.plots, "--plots", folder=True)
     _writable(tasks_file, "the tasks file")
+    from diagrams.compile_kernels import ensure_compiled
+    ensure_compiled()  # once here, not in each worker; the runs' wall times hold no compile
     try:
         result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings,
                                  tasks_file=tasks_file, resume=args.resume, grid=grid, dask=args.dask, robot=robot)
@@ -402,10 +408,12 @@ def run_bench_cli(args) -> int:
 
 
 def run_perf_cli(args) -> int:
-    from diagrams import perf
     if args.repeat < 1:
         raise ScenarioError("--repeat must be at least 1")
     _writable(args.json, "--json")
+    from diagrams.compile_kernels import ensure_compiled
+    ensure_compiled()  # perf times machine code, never the interpreted kernels
+    from diagrams import perf
     result = perf.run_perf(args.repeat, robot=_robot_option(args.robot))
     print(f"machine: {result['machine']}")
     print(perf.markdown(result))
@@ -457,6 +465,11 @@ def main(argv=None) -> int:
         if command == "list":
             print_list()
             return 0
+        from systems.kernel_mode import wanted
+        try:
+            wanted()  # the kernels' mode, refused here rather than at the first import
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
         if command == "bench":
             return run_bench_cli(args)
         if command == "perf":

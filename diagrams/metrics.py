@@ -34,6 +34,15 @@ def update_times_us(logs: dict):
     return a[a > 0.0]
 
 
+def _kernels(controller):
+    """How the law's kernels ran (`systems.kernels.MODE`: compiled or python); None for a method
+    without them."""
+    if getattr(controller, "backend", None) is None:
+        return None
+    from systems import kernels
+    return kernels.MODE
+
+
 def _law_summary(sim) -> dict:
     """`yielded` (the arm that yielded, or None), and for vp_apf_plus its replans, plan kind and
     planning time."""
@@ -125,6 +134,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
             sim.simulator.get_context())) if hasattr(sim.controller, "qp_failure_steps") else None),
         "backend": getattr(sim.controller, "backend", None),
         "backend_reason": getattr(sim.controller, "backend_reason", None),
+        "kernels": _kernels(sim.controller),
         **_law_summary(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),

@@ -124,6 +124,7 @@ class ApfLawBase(LeafSystem):
         # body; rows 0 and 1 are the two end-effectors. `backend` is the path the binding chose.
         self._chains = None
         self._fallback_chains = None  # the SceneGraph path's stand-in where SceneGraph's query throws
+        kernels.start_background_compile()  # where the kernels run as Python only until they are compiled
         self._bind_geometry(inspector)
         if diagram is not None:
             self._check_against_scene_graph(diagram, scene_graph)

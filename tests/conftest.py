@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -8,17 +9,20 @@ if str(ROOT) not in sys.path:
 import pytest
 
 
+def pytest_configure(config):
+    """The full suite runs the kernels compiled (compiling them first, where this checkout has not:
+    `diagrams.compile_kernels`). The fast lane (`-m "not slow"`) runs them as the rest of the
+    project does (`systems.kernels.KERNELS_ENV` auto): compiled where they are cached, else as Python
+    while they compile in the background, so that its first run on a checkout waits for no compile."""
+    fast_lane = "not slow" in (config.option.markexpr or "")
+    if not fast_lane and os.environ.get("VP_APF_KERNELS", "auto") == "auto":
+        os.environ["VP_APF_KERNELS"] = "compiled"
+
+
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
-    """Compile (or load from numba's cache) every law's kernels once, before the first test: on a
-    fresh checkout the first compile says so on stderr, and no test's output should depend on which
-    test happens to build a law first."""
-    from diagrams.scenario import load_scenario
-    from diagrams.simulation import build_simulation
-    for method in ("t_apf", "vp_apf", "vp_apf_plus", "diffik_qp"):
-        for backend in (("compiled", "scene_graph") if method != "diffik_qp" else (None,)):
-            sc = load_scenario("crossing")
-            sc.method = method
-            if backend is not None:
-                getattr(sc, method).backend = backend
-            build_simulation(sc).close()
+    """Every law's kernels compiled (or loaded from numba's cache) once, before the first test, where
+    this process runs them compiled: a first compile says so on stderr, and no test's output depends
+    on which test happens to build a law first."""
+    from diagrams.compile_kernels import ensure_compiled
+    ensure_compiled()
