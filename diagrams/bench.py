@@ -210,8 +210,31 @@ def task_scenario(base: Scenario, task: dict, method: str) -> Scenario:
                    goal_right=task["goal_right"], safety_distance=task["safety_distance"])
 
 
+MOVING_SPEED = 0.01  # [m/s], an end-effector faster than this is moving (smoothness's span)
+
+
+def log_dimensionless_jerk(p: np.ndarray, dt: float) -> float | None:
+    """The smoothness of one end-effector's motion p (N, 3), sampled every dt: the log dimensionless
+    jerk −ln(∫‖p⃛‖² dt · T⁵ / L²) over the span T in which it moves faster than MOVING_SPEED, L its
+    path length there (Hogan & Sternad 2009; Balasubramanian et al. 2015). Independent of how far and
+    how long the arm moves: the closer to its largest value (about −ln(360) ≈ −5.9, a minimum-jerk
+    point-to-point move), the smoother. None for an arm that does not move."""
+    v = np.diff(p, axis=0) / dt
+    moving = np.flatnonzero(np.linalg.norm(v, axis=1) > MOVING_SPEED)
+    if len(moving) < 4:
+        return None
+    span = slice(moving[0], moving[-1] + 2)
+    q = p[span]
+    T = (len(q) - 1) * dt
+    L = float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum())
+    jerk = np.diff(q, n=3, axis=0) / dt**3
+    dj = float((jerk**2).sum() * dt) * T**5 / L**2
+    return -math.log(dj) if dj > 0.0 else None
+
+
 def _record(sim, metrics: dict, task: dict) -> dict:
-    """Per-run record: the run's metrics plus path length, chatter and deadlock."""
+    """Per-run record: the run's metrics plus path length, chatter (raw and dimensionless) and
+    deadlock."""
     logs = sim.logs()
     plant = sim.station.plant
     nq = plant.num_positions()
@@ -223,6 +246,8 @@ def _record(sim, metrics: dict, task: dict) -> dict:
     v = x[nq:]
     jerk = np.diff(v, n=2, axis=1) / dt**2
     chatter = float((jerk**2).sum() * dt)  # ∫ ‖joint jerk‖² dt [rad²/s⁵]
+    ldlj = [log_dimensionless_jerk(p, dt) for p in ee.values()]
+    ldlj = [x for x in ldlj if x is not None]
     reached = metrics["reached"]["left"] and metrics["reached"]["right"]
     last = t >= t[-1] - 1.0
     moved = max(np.linalg.norm(p[last][-1] - p[last][0]) for p in ee.values())
@@ -236,8 +261,10 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "deadlock": bool(not reached and moved < 0.01),
             "time_to_goal_s": max(ttg.values()) if reached and None not in ttg.values() else None,
             "path_length_m": round(path, 6), "chatter": round(chatter, 3),
+            "ldlj": round(min(ldlj), 4) if ldlj else None,  # the rougher arm's
             "qp_failure_steps": metrics["qp_failure_steps"], "controller_step_us": metrics["controller_step_us"],
             "planning_time_s": metrics.get("planning_time_s"),
+            "plans_over_budget": metrics.get("plans_over_budget"), "longest_plan_s": metrics.get("longest_plan_s"),
             "backend": metrics.get("backend"),
             "pid_unstable": metrics["pid_unstable"],
             "goal_error_m": metrics["goal_error_m"]}
@@ -366,10 +393,14 @@ def summarize(records: list[dict], methods) -> dict:
                 "time_to_goal_s": _dist(r["time_to_goal_s"] for r in rs),
                 "path_length_m": _dist(r["path_length_m"] for r in rs),
                 "chatter": _dist(r["chatter"] for r in rs),
+                "ldlj": _dist(r.get("ldlj") for r in rs),
                 "qp_failure_steps": (sum(r["qp_failure_steps"] for r in rs) if m == "diffik_qp" else None),
                 "controller_step_us": ({"median": round(float(np.median([s["median"] for s in steps])), 2),
-                                        "p99": round(float(np.median([s["p99"] for s in steps])), 2)}
+                                        "p99": round(float(np.median([s["p99"] for s in steps])), 2),
+                                        "max": round(float(max(s.get("max", s["p99"]) for s in steps)), 2)}
                                        if steps else None),
+                "plans_over_budget": (sum(r.get("plans_over_budget") or 0 for r in rs)
+                                      if any(r.get("plans_over_budget") is not None for r in rs) else None),
             }
     return out
 
@@ -620,7 +651,7 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
 
 
 _COLUMNS = ["method", "family", "n", "errors", "collision", "violation", "reach", "one reached", "settled", "deadlock",
-            "min dist [m] p5/med", "time to goal [s] med", "path [m] med", "chatter med", "QP fails", "step µs med/p99"]
+            "min dist [m] p5/med", "time to goal [s] med", "path [m] med", "chatter med", "LDLJ med", "QP fails", "step µs med/p99/max"]
 
 
 def _rows(methods: dict) -> list[str]:
@@ -635,8 +666,9 @@ def _rows(methods: dict) -> list[str]:
                 f"{s['deadlock_rate']:.2f}",
                 f"{md['p5']:.3f}/{md['median']:.3f}" if md else "-", f"{tg['median']:.2f}" if tg else "-",
                 f"{pl['median']:.2f}" if pl else "-", f"{ch['median']:.3g}" if ch else "-",
+                f"{s['ldlj']['median']:.1f}" if s.get("ldlj") else "-",
                 "-" if s["qp_failure_steps"] is None else str(s["qp_failure_steps"]),
-                f"{st['median']:.0f}/{st['p99']:.0f}" if st else "-"]) + " |")
+                f"{st['median']:.0f}/{st['p99']:.0f}/{st.get('max', st['p99']):.0f}" if st else "-"]) + " |")
     return lines
 
 

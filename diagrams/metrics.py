@@ -107,7 +107,8 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     step_us = None
     steps = update_times_us(logs)
     if steps is not None and len(steps):
-        step_us = {"median": _round(np.median(steps), 2), "p99": _round(np.percentile(steps, 99), 2)}
+        step_us = {"median": _round(np.median(steps), 2), "p99": _round(np.percentile(steps, 99), 2),
+                   "max": _round(steps.max(), 2)}
     min_d = float(d.min())
     return {
         "scenario": sc.description or "custom",
@@ -130,6 +131,9 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "iterations": iterations,
         "controller_step_us": step_us,
         "planning_time_s": None,  # vp_apf_plus's, from its plan_status (`_law_summary`)
+        "plan_latency": None,
+        "plans_over_budget": None,
+        "longest_plan_s": None,
         "qp_failure_steps": (sim.controller.qp_failure_steps(sim.controller.GetMyContextFromRoot(
             sim.simulator.get_context())) if hasattr(sim.controller, "qp_failure_steps") else None),
         "backend": getattr(sim.controller, "backend", None),

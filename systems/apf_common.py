@@ -307,11 +307,16 @@ class ApfLawBase(LeafSystem):
         """The law's inputs of this step after the estimated state: the goals (2, 3)."""
         return (self._goals_now(context),)
 
+    def _step_inputs(self, context, x) -> tuple:
+        """`_inputs`, inside the update, where x is the law's next state (a subclass may start the
+        step's bookkeeping in it first)."""
+        return self._inputs(context)
+
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
         state = self._state_port.Eval(context)
-        inputs = self._inputs(context)
         x = discrete_state.get_mutable_value(self._state_index)
+        inputs = self._step_inputs(context, x)
         floats, ints = self._tables
         step = round(context.get_time() / self._dt)  # the control step (Algorithm 1's draw)
         if self._chains is not None:  # one compiled call: the chains' geometry, the law, the command

@@ -144,6 +144,7 @@ class DiffIkParams:
 
 
 LEADERS = ("auto", "left", "right")
+PLAN_LATENCIES = ("budget", "measured", "instant")
 
 
 @dataclass
@@ -200,6 +201,18 @@ class VpApfPlusParams(VpApfParams):
         damper_rate: γ [1/s], the velocity damper: for every repelling pair the commanded q̇ may
             close the pair's distance at most at γ ρ (ḋ ≥ −γ ρ, the form of NEO, mink and pink's
             barrier), enforced last by projecting q̇; 0 switches it off.
+        plan_latency: when a plan takes over, as on a robot, where the 5 ms loop cannot wait for
+            the planner: `budget` (deterministic): a plan asked for at simulated time t takes over at
+            the first update at or after t + plan_budget_s, and the run counts the plans whose wall
+            time exceeded that budget (`plans_over_budget`); `measured`: after its own wall time,
+            rounded up to control periods (not deterministic: for studies of this machine);
+            `instant`: at once, the simulated clock standing still while it plans (not a robot's
+            timing). Until it takes over the law goes on with the plan it has (at the start: none,
+            VP-APF's attraction to the goals), following the goals as they are.
+        plan_budget_s: [s], the planner's time per plan in `budget` mode.
+        replan_distance: [m], a goal that moves farther than this from the plan's goal is planned
+            for again (a new posture may be needed); a nearer move is followed at once along the
+            same plan (its end-effector path shifted by the move).
     """
 
     eta: float = 1.0 / 30.0
@@ -225,6 +238,9 @@ class VpApfPlusParams(VpApfParams):
     yield_time: float = 3.0
     damper_rate: float = 5.0
     ik_iterations: int = 100
+    plan_latency: str = "budget"
+    plan_budget_s: float = 0.1
+    replan_distance: float = 0.05
 
     def validate(self, prefix: str = "vp_apf_plus") -> None:
         super().validate(prefix)
@@ -232,10 +248,14 @@ class VpApfPlusParams(VpApfParams):
             raise ValueError(f"{prefix}.ik_iterations must be a non-negative integer, got {self.ik_iterations!r}")
         if self.leader not in LEADERS:
             raise ValueError(f"{prefix}.leader must be one of {', '.join(LEADERS)}, got {self.leader!r}")
+        if self.plan_latency not in PLAN_LATENCIES:
+            raise ValueError(f"{prefix}.plan_latency must be one of {', '.join(PLAN_LATENCIES)}, got "
+                             f"{self.plan_latency!r}")
         for name in ("goal_posture", "plan", "null_space", "watchdog"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, got {getattr(self, name)!r}")
         _check(self, prefix, nonneg=("circulation", "plan_margin", "posture_gain", "critical_clearance",
-                                     "limit_band", "limit_gain", "watchdog_speed", "damper_rate"),
+                                     "limit_band", "limit_gain", "watchdog_speed", "damper_rate", "plan_budget_s",
+                                     "replan_distance"),
                positive=("path_speed", "path_speed_far", "path_joint_speed", "path_acceleration", "track_error", "watchdog_time",
                          "yield_time"))

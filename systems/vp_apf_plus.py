@@ -36,9 +36,14 @@ For arm k with end-effector E, in every control period:
 
 Conflicting goals (no posture holds both d + plan_margin apart) are planned as a yield from the
 start: the leader (`leader`: auto = the arm nearer its goal) reaches, the follower stops at the
-posture nearest its goal. Plans are made in an initialization event and in a 10 Hz supervisory
-unrestricted update, and live in the Context (abstract state), as do the progress s, the watchdog's
-timer and the circulation axes (discrete state: the `plan_status` part of `ApfLawBase`'s state).
+posture nearest its goal. Plans are asked for in an initialization event and in a 10 Hz supervisory
+unrestricted update; a plan takes over `plan_latency` later (`budget`: plan_budget_s after it was
+asked for, at the first update from then on), and until then the law goes on with the plan it has.
+Goals are read at every update: a move within replan_distance of the plan's goal shifts the plan's
+end-effector path at once (in the kernel); a farther one asks for a new plan. The current and the
+pending plan live in the Context (abstract state), as do the progress s, the watchdog's timer, the
+pending plan's arrival and the circulation axes (discrete state: the `plan_status` part of
+`ApfLawBase`'s state).
 """
 
 from __future__ import annotations
@@ -52,13 +57,13 @@ from pydrake.common.value import AbstractValue
 
 from systems.apf_params import VpApfPlusParams
 from systems.kernels.layout import VpApfPlusRecord
-from systems.kernels.vp_apf_plus import (CLOSE, FLAG, MEMORY, PLANNING_TIME, REPLANS, SPEED,  # noqa: F401
-                                         TIMER, VP_APF_PLUS, YIELD_T0, YIELDED, YIELDING, S, pack_plan)
+from systems.kernels.vp_apf_plus import (ARRIVAL, CLOSE, FLAG, GOALS, MEMORY, OVER_BUDGET, PLANNING_TIME,  # noqa: F401
+                                         REPLANS, SPEED, TAKEN, TIMER, VP_APF_PLUS, WORST_PLAN, YIELD_T0, YIELDED,
+                                         YIELDING, S, pack_plan)
 from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
-REPLAN_GOAL_MOVE = 0.01  # [m], a goal move above which the plan is remade (below: re-anchored)
 
 
 @dataclass(frozen=True)
@@ -84,18 +89,7 @@ class Plan:
 
     def __post_init__(self):
         flags = (self.kind != "none", self.yielding, self.conflict)  # goal posture found, yielding arm, conflict
-        object.__setattr__(self, "table", pack_plan(self.W, self.E, self.T, self.D, self.targets, flags))
-
-    def reanchored(self, goals) -> "Plan":
-        """The same plan ending at `goals`: each arm's end-effector path E and target shifted by its
-        goal's move, in proportion to the progress along the path (none at its start, all at its end);
-        a yielding arm keeps the posture it yields to. For goal moves too small to replan for."""
-        shift = np.asarray(goals, dtype=float) - self.goals
-        if self.yielding >= 0:
-            shift[self.yielding] = 0.0
-        ramp = np.linspace(0.0, 1.0, len(self.E)) if len(self.E) > 1 else np.ones(1)
-        return Plan(self.W, self.E + ramp[:, None, None] * shift, self.T, self.D, self.targets + shift,
-                    np.asarray(goals, dtype=float), self.yielding, self.conflict, self.kind)
+        object.__setattr__(self, "table", pack_plan(self.W, self.E, self.T, self.D, self.targets, self.goals, flags))
 
 
 class VpApfPlusController(VpApfController):
@@ -112,6 +106,8 @@ class VpApfPlusController(VpApfController):
                          for a in arms for b in a.body_indices)
         memory = np.zeros(MEMORY + 3 * n_rows * n_rows)  # plan_status: the progress, the watchdog, the axes
         memory[[YIELDING, YIELDED]] = -1.0
+        memory[ARRIVAL] = math.inf
+        memory[GOALS:GOALS + 6] = np.asarray(goals, dtype=float).ravel()
         super().__init__(plant=plant, arms=arms, goals=goals, safety_distance=safety_distance,
                          control_period=control_period, goal_tolerance=goal_tolerance, q0=q0, params=params,
                          seed=seed, inspector=inspector, goals_input=goals_input, memory=memory, diagram=diagram,
@@ -131,9 +127,12 @@ class VpApfPlusController(VpApfController):
             path_acceleration=P.path_acceleration, critical_clearance=P.critical_clearance, limit_band=P.limit_band,
             limit_gain=P.limit_gain, circulation=P.circulation, watchdog_speed=P.watchdog_speed,
             watchdog_time=P.watchdog_time, dt=self._dt, goal_posture=float(P.goal_posture),
-            null_space=float(P.null_space), watchdog=float(P.watchdog), damper_rate=P.damper_rate),
+            null_space=float(P.null_space), watchdog=float(P.watchdog), damper_rate=P.damper_rate,
+            path_speed=P.path_speed),
             on_ee=self._on_ee, seed=seed)
-        self._plan_index = self.DeclareAbstractState(AbstractValue.Make(self._direct_plan(self._q0, self._goals)))
+        direct = self._direct_plan(self._q0, self._goals)
+        self._plan_index = self.DeclareAbstractState(AbstractValue.Make(direct))  # the plan followed
+        self._pending_index = self.DeclareAbstractState(AbstractValue.Make(direct))  # the one being made
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
                                                     update=self._supervise)
@@ -240,30 +239,69 @@ class VpApfPlusController(VpApfController):
         return self._timed(path, targets, goals, yielding, conflict, kind)
 
     def _initialize(self, context, state):
-        q = self._state_port.Eval(context)[:self._nq]
-        t0 = time.perf_counter()
-        plan = self._make_plan(q, self._goals_now(context), attempt=0)
-        state.get_mutable_abstract_state(self._plan_index).set_value(plan)
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         mem[:] = 0.0
-        mem[YIELDING] = mem[YIELDED] = plan.yielding
-        mem[PLANNING_TIME] = time.perf_counter() - t0
+        mem[YIELDING] = mem[YIELDED] = -1.0
+        mem[ARRIVAL] = math.inf
+        mem[GOALS:GOALS + 6] = self._goals_now(context).ravel()  # the goals' speed starts at zero
+        q = self._state_port.Eval(context)[:self._nq]
+        self._request(state, mem, q, self._goals_now(context), context.get_time(), attempt=0)
+
+    def _request(self, state, mem, q, goals, t, attempt, yield_leader=None) -> None:
+        """Make a plan from q to `goals` and hand it over `plan_latency` later: at once (`instant`),
+        or as the pending plan that takes over at ARRIVAL (`_step_inputs`, `_supervise`)."""
+        P = self._P
+        t0 = time.perf_counter()
+        plan = self._make_plan(q, goals, attempt=attempt, yield_leader=yield_leader)
+        wall = time.perf_counter() - t0
+        mem[PLANNING_TIME] += wall
+        mem[WORST_PLAN] = max(mem[WORST_PLAN], wall)
+        mem[OVER_BUDGET] += wall > P.plan_budget_s
+        if P.plan_latency == "instant":
+            state.get_mutable_abstract_state(self._plan_index).set_value(plan)
+            self._take_over(mem, plan, t, q)
+            return
+        latency = P.plan_budget_s if P.plan_latency == "budget" else self._dt * math.ceil(wall / self._dt)
+        state.get_mutable_abstract_state(self._pending_index).set_value(plan)
+        mem[ARRIVAL] = t + latency
+
+    @staticmethod
+    def _take_over(mem, plan: Plan, t: float, q) -> None:
+        """The law's memory as `plan` starts at time t with the arms at q: its progress from the
+        waypoint nearest q (the arms moved while it was made), the watchdog and the yield."""
+        mem[S] = float(np.argmin(np.abs(plan.W - q).max(axis=1)))
+        mem[TIMER] = mem[FLAG] = 0.0
+        mem[ARRIVAL] = math.inf
+        mem[YIELDING] = plan.yielding
+        if plan.yielding >= 0:
+            mem[YIELDED] = plan.yielding
+            mem[YIELD_T0] = t
+
+    def _arrived(self, mem, t: float) -> bool:
+        return t >= mem[ARRIVAL] - 1e-6 * self._dt
 
     def _supervise(self, context, state):
-        """10 Hz: replan when the goals moved more than REPLAN_GOAL_MOVE, when the watchdog fired, or when a
-        yield is over; re-anchor the plan's end to goals that moved less (`Plan.reanchored`)."""
+        """10 Hz: install a plan that took over since the last tick (or takes over now); with no plan
+        pending, ask for one when a goal moved farther than replan_distance from the plan's goal,
+        when the watchdog fired, or when a yield is over."""
         P = self._P
-        plan = context.get_abstract_state(self._plan_index).get_value()
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
+        t = context.get_time()
+        pending = context.get_abstract_state(self._pending_index).get_value()
+        if mem[TAKEN] > 0.0 or self._arrived(mem, t):
+            if mem[TAKEN] == 0.0:
+                self._take_over(mem, pending, t, self._state_port.Eval(context)[:self._nq])
+            mem[TAKEN] = 0.0
+            state.get_mutable_abstract_state(self._plan_index).set_value(pending)
+            plan = pending
+        else:
+            plan = context.get_abstract_state(self._plan_index).get_value()
+        if mem[ARRIVAL] < math.inf:
+            return  # a plan is being made
         goals = self._goals_now(context)
         q = self._state_port.Eval(context)[:self._nq]
-        t = context.get_time()
         new, leader = None, None
-        moved = np.abs(goals - plan.goals).max()
-        if 0.0 < moved <= REPLAN_GOAL_MOVE:
-            plan = plan.reanchored(goals)
-            state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        if moved > REPLAN_GOAL_MOVE:
+        if np.abs(goals - plan.goals).max() > P.replan_distance:
             new = "goals"
         elif P.watchdog and mem[FLAG] > 0.0:
             new = "deadlock"
@@ -277,34 +315,38 @@ class VpApfPlusController(VpApfController):
         if new is None:
             return
         mem[REPLANS] += 1.0
-        t0 = time.perf_counter()
-        plan = self._make_plan(q, goals, attempt=int(mem[REPLANS]), yield_leader=leader)
-        mem[PLANNING_TIME] += time.perf_counter() - t0
-        state.get_mutable_abstract_state(self._plan_index).set_value(plan)
-        mem[S] = mem[TIMER] = mem[FLAG] = 0.0
-        mem[YIELDING] = plan.yielding
-        if plan.yielding >= 0:
-            mem[YIELDED] = plan.yielding
-            mem[YIELD_T0] = t
+        self._request(state, mem, q, goals, t, attempt=int(mem[REPLANS]), yield_leader=leader)
 
     # -- the update (ApfLawBase's) ------------------------------------------------------------------
-    def _inputs(self, context) -> tuple:
-        """The law's input after the estimated state: the plan's table (`Plan.table`)."""
-        return (context.get_abstract_state(self._plan_index).get_value().table,)
+    def _step_inputs(self, context, x) -> tuple:
+        """The law's inputs after the estimated state: the table of the plan it follows
+        (`Plan.table`) and the goals. A pending plan whose arrival has come takes over here, in the
+        update's next state x (the next supervisory event installs it as the plan)."""
+        mem = x[self._memory]
+        if mem[TAKEN] == 0.0 and self._arrived(mem, context.get_time()):
+            self._take_over(mem, context.get_abstract_state(self._pending_index).get_value(), context.get_time(),
+                            self._state_port.Eval(context)[:self._nq])
+            mem[TAKEN] = 1.0
+        return (self._followed(context, mem[TAKEN] > 0.0).table, self._goals_now(context))
+
+    def _followed(self, context, taken: bool) -> Plan:
+        return context.get_abstract_state(self._pending_index if taken else self._plan_index).get_value()
 
     def _initial_inputs(self) -> tuple:
-        return (self._direct_plan(self._q0, self._goals).table,)
+        return (self._direct_plan(self._q0, self._goals).table, self._goals)
 
     def plan(self, context) -> Plan:
         """The plan the law follows in its own `context`."""
-        return context.get_abstract_state(self._plan_index).get_value()
+        mem = context.get_discrete_state(self._state_index).get_value()[self._memory]
+        return self._followed(context, mem[TAKEN] > 0.0)
 
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
         kind of the last plan and the plans' wall time (s)."""
         ctx = self.GetMyContextFromRoot(root_context)
         mem = ctx.get_discrete_state(self._state_index).get_value()[self._memory]
-        plan = ctx.get_abstract_state(self._plan_index).get_value()
         yielded = int(mem[YIELDED])
         return {"yielded": None if yielded < 0 else self._arms[yielded].name, "replans": int(mem[REPLANS]),
-                "plan": plan.kind, "planning_time_s": round(float(mem[PLANNING_TIME]), 4)}
+                "plan": self.plan(ctx).kind, "planning_time_s": round(float(mem[PLANNING_TIME]), 4),
+                "plan_latency": self._P.plan_latency, "plans_over_budget": int(mem[OVER_BUDGET]),
+                "longest_plan_s": round(float(mem[WORST_PLAN]), 4)}

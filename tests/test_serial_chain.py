@@ -94,12 +94,12 @@ class TestLawTables(unittest.TestCase):
         rng = np.random.default_rng(4)
         K, nq = 7, 12
         W, E, T = rng.normal(size=(K, nq)), rng.normal(size=(K, 2, 3)), rng.random(K - 1)
-        D, targets = rng.random(K), rng.normal(size=(2, 3))
+        D, targets, goals = rng.random(K), rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
         for flags in ((True, -1, False), (False, 1, True)):
-            got = plan_tables(pack_plan(W, E, T, D, targets, flags))
-            for a, b in zip(got[:5], (W, E, T, D, targets)):
+            got = plan_tables(pack_plan(W, E, T, D, targets, goals, flags))
+            for a, b in zip(got[:6], (W, E, T, D, targets, goals)):
                 np.testing.assert_array_equal(a, b)
-            self.assertEqual(tuple(got[5]), tuple(int(f) for f in flags))
+            self.assertEqual(tuple(got[6]), tuple(int(f) for f in flags))
 
 
 if __name__ == "__main__":

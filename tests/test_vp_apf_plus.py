@@ -13,7 +13,7 @@ from systems.kernels.linalg import null_space_projector
 from systems.kernels.vp_apf_plus import (circulation_axis, joint_velocity, joint_velocity_within_limits,
                                          velocity_damper)
 from tests.reference import damped_pinv_apply
-from systems.vp_apf_plus import CLOSE, MEMORY, REPLANS, YIELDED, YIELDING
+from systems.vp_apf_plus import ARRIVAL, CLOSE, MEMORY, PLANNING_TIME, REPLANS, S, TAKEN, YIELDED, YIELDING
 
 T = {name: i for i, name in enumerate(TELEMETRY)}
 
@@ -165,11 +165,15 @@ class TestWatchdog(unittest.TestCase):
         law = sim.controller
         root = sim.simulator.get_mutable_context()
         ctx = law.GetMyMutableContextFromRoot(root)
-        # Force a watchdog alarm with the arms close: the next supervisory update starts a yield.
+        sim.simulator.AdvanceTo(0.105)  # the first plan took over (plan_budget_s = 0.1)
+        # Force a watchdog alarm with the arms close: the next supervisory update asks for a yield,
+        # which takes over plan_budget_s later.
         mem = law.mutable_state_part(ctx, "plan_status")
         from systems.vp_apf_plus import FLAG
         mem[FLAG], mem[CLOSE] = 1.0, 1.0
-        sim.simulator.AdvanceTo(0.15)
+        sim.simulator.AdvanceTo(0.25)
+        self.assertEqual(law_state(law, ctx)["plan_status"][YIELDING], -1)
+        sim.simulator.AdvanceTo(0.305)
         state = law_state(law, ctx)["plan_status"]
         self.assertGreaterEqual(state[YIELDING], 0)
         self.assertEqual(state[REPLANS], 1)
@@ -189,25 +193,34 @@ class TestWatchdog(unittest.TestCase):
         sim.simulator.Initialize()
         return sim, law, ctx, goals
 
-    def test_moved_goals_replan(self):
-        """A law built with a goals port replans within one supervisory period when the goals move."""
-        sim, law, ctx, goals = self.with_goals_port(crossing(duration=1.0))
+    def test_a_goal_moved_beyond_replan_distance_is_planned_for(self):
+        """A law built with a goals port asks for a plan at the next supervisory event after a goal
+        moved farther than replan_distance, and follows it plan_budget_s later."""
+        sc = crossing(duration=1.0)
+        sim, law, ctx, goals = self.with_goals_port(sc)
         sim.simulator.AdvanceTo(0.25)
         self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 0)
-        moved = goals + np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.0]])
+        moved = goals + np.array([[0.0, 0.0, 1.6 * sc.vp_apf_plus.replan_distance], [0.0, 0.0, 0.0]])
         law.GetInputPort("goals").FixValue(ctx, moved.ravel())
-        sim.simulator.AdvanceTo(0.36)
+        sim.simulator.AdvanceTo(0.36)  # asked for at 0.3 s, arrives at 0.4 s
         self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 1)
+        np.testing.assert_array_equal(law.plan(ctx).goals, goals)
+        sim.simulator.AdvanceTo(0.41)
         np.testing.assert_array_equal(law.plan(ctx).goals, moved)
 
-    def test_a_small_goal_move_is_followed_without_a_replan(self):
-        """A goal moved by 8 mm (under the replan threshold) is reached: the plan's end is re-anchored."""
+    def test_a_small_goal_move_is_acted_on_at_the_next_update_and_reached_without_a_replan(self):
+        """A goal moved by 8 mm (within replan_distance): the next update's goal error is measured to
+        the moved goal (the plan's end shifted in the kernel), and the arm reaches it (5 mm)."""
         sc = crossing(duration=4.0)
         sim, law, ctx, goals = self.with_goals_port(sc)
         root = sim.simulator.get_mutable_context()
-        sim.simulator.AdvanceTo(2.5)  # both arms at their goals (1.45 s on this task)
+        sim.simulator.AdvanceTo(2.5)  # both arms at their goals (1.5 s on this task)
+        before = law_state(law, ctx)["telemetry"][T["goal_error_left"]]
         moved = goals + np.array([[0.008, 0.0, 0.0], [0.0, 0.0, 0.0]])
         law.GetInputPort("goals").FixValue(ctx, moved.ravel())
+        sim.simulator.AdvanceTo(2.5 + sc.control_period)
+        after = law_state(law, ctx)["telemetry"][T["goal_error_left"]]
+        self.assertGreater(after - before, 0.006)  # the 8 mm, less what the arm moved in one period
         sim.simulator.AdvanceTo(4.0)
         self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 0)
         plant = sim.station.plant
@@ -215,16 +228,91 @@ class TestWatchdog(unittest.TestCase):
         for arm, goal in zip(sim.station.arms, moved):
             self.assertLess(np.linalg.norm(arm.ee_frame.CalcPoseInWorld(pctx).translation() - goal), sc.goal_tolerance)
 
+    def test_a_moving_goal_is_tracked_within_tolerance_without_replans(self):
+        """The left goal oscillating ±5 cm in z at 0.2 Hz from t = 3 s (after both arrived): its speed
+        is fed forward, the arm stays within the goal tolerance ≥ 90 % of the time (vp_apf, without
+        the feed-forward, lags about 10 mm at the goal's peak speed) and nothing replans."""
+        sc = crossing(duration=8.0)
+        sim, law, ctx, goals = self.with_goals_port(sc)
+        root = sim.simulator.get_mutable_context()
+        pctx = sim.station.plant.GetMyContextFromRoot(root)
+        arm = sim.station.arms[0]
+        errors = []
+        for k in range(1, round(sc.duration / sc.control_period) + 1):
+            t = k * sc.control_period
+            g = goals.copy()
+            g[0, 2] += 0.05 * np.sin(2.0 * np.pi * 0.2 * max(t - 3.0, 0.0))
+            law.GetInputPort("goals").FixValue(ctx, g.ravel())
+            sim.simulator.AdvanceTo(t)
+            if t >= 3.0:
+                errors.append(np.linalg.norm(arm.ee_frame.CalcPoseInWorld(pctx).translation() - g[0]))
+        errors = np.array(errors)
+        self.assertGreaterEqual((errors < sc.goal_tolerance).mean(), 0.9)
+        self.assertEqual(law_state(law, ctx)["plan_status"][REPLANS], 0)
+
+
+class TestPlanLatency(unittest.TestCase):
+    """A plan takes over plan_latency after it was asked for; until then the law follows the plan it
+    has (at the start: none, VP-APF's attraction to the goals)."""
+
+    def start(self, **params):
+        sim = build_simulation(crossing(duration=1.0, **params))
+        sim.simulator.Initialize()
+        law = sim.controller
+        return sim, law, law.GetMyContextFromRoot(sim.simulator.get_context())
+
+    def test_budget_the_first_plan_takes_over_after_plan_budget_s(self):
+        sim, law, ctx = self.start(plan_budget_s=0.05)
+        self.assertEqual(law.plan(ctx).kind, "none")
+        sim.simulator.AdvanceTo(0.045)
+        self.assertEqual(law.plan(ctx).kind, "none")
+        self.assertGreater(np.abs(law_state(law, ctx)["desired_state"][:12] - sim.station.q0).max(), 1e-4)  # moving
+        sim.simulator.AdvanceTo(0.0501)  # past the update at 0.05 s (Drake runs an update at the
+        self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))  # end time in the next step)
+        status = law_state(law, ctx)["plan_status"]
+        self.assertEqual(status[TAKEN], 1.0)  # taken over in the update, installed at the next supervisory event
+        self.assertGreater(status[S], 0.0)  # from the waypoint nearest the arms, which moved meanwhile
+        sim.simulator.AdvanceTo(0.11)
+        self.assertEqual(law_state(law, ctx)["plan_status"][TAKEN], 0.0)
+        self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))
+
+    def test_instant_the_plan_is_there_at_the_start(self):
+        sim, law, ctx = self.start(plan_latency="instant")
+        self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))
+
+    def test_measured_the_plan_arrives_after_its_wall_time_rounded_up_to_periods(self):
+        sim, law, ctx = self.start(plan_latency="measured")
+        status = law_state(law, ctx)["plan_status"]
+        dt = 0.005
+        wall = status[PLANNING_TIME]
+        self.assertAlmostEqual(status[ARRIVAL], dt * np.ceil(wall / dt), delta=1e-12)
+
+    def test_plans_over_the_budget_are_counted(self):
+        sim = build_simulation(crossing(duration=0.3, plan_budget_s=1e-6))
+        m = sim.run()
+        self.assertEqual(m["plan_latency"], "budget")
+        self.assertEqual(m["plans_over_budget"], 1 + m["replans"])
+        self.assertGreater(m["longest_plan_s"], 1e-6)
+        sim = build_simulation(crossing(duration=0.3, plan_budget_s=10.0))
+        m = sim.run()
+        self.assertEqual(m["plans_over_budget"], 0)
+        self.assertEqual(m["plan"], "none")  # ten seconds away: the law went on without it
+
+    def test_budget_runs_are_deterministic(self):
+        runs = [build_simulation(crossing(duration=2.0)).run() for _ in range(2)]
+        for key in ("min_distance_m", "goal_error_m", "time_to_goal_s", "replans", "plan"):
+            self.assertEqual(runs[0][key], runs[1][key], key)
+
 
 class TestSwitches(unittest.TestCase):
     @pytest.mark.slow
     def test_each_switch_changes_the_run_in_its_direction(self):
         def run(**params):
-            sim = build_simulation(crossing(duration=1.5, **params))
+            sim = build_simulation(crossing(duration=1.6, **params))
             m = sim.run()
             return m, sim.logs()["desired"].data()
         full, full_desired = run()
-        self.assertTrue(full["reached"]["left"] and full["reached"]["right"])  # at 1.45 s, along a path
+        self.assertTrue(full["reached"]["left"] and full["reached"]["right"])  # at 1.52 s, along a path
         self.assertIn(full["plan"], ("straight", "arm_by_arm", "rrt"))
         runs = {}
         for params in ({"plan": False}, {"goal_posture": False}, {"null_space": False}, {"circulation": 0.5},
@@ -234,7 +322,7 @@ class TestSwitches(unittest.TestCase):
                 runs[tuple(params)] = m
                 self.assertGreater(np.abs(desired - full_desired).max(), 1e-3)
         # Without the plan the goal posture is pulled directly, without all three VP-APF's attraction
-        # alone: neither gets both arms round each other in the 1.5 s the planned law needs.
+        # alone: neither gets both arms round each other in the 1.6 s the planned law needs.
         self.assertEqual(runs[("plan",)]["plan"], "posture")
         self.assertEqual(runs[("watchdog", "plan", "goal_posture")]["plan"], "none")
         for key in (("plan",), ("watchdog", "plan", "goal_posture")):
@@ -260,7 +348,7 @@ class TestRuns(unittest.TestCase):
     def test_leader_can_be_named(self):
         # Goals 4 cm apart in front of the robot: provably conflicting at d = 0.1, either arm can lead.
         for leader, follower in (("left", "right"), ("right", "left")):
-            sc = crossing(duration=0.1, leader=leader)
+            sc = crossing(duration=0.15, leader=leader)  # the first plan takes over at 0.1 s
             sc.goal_left, sc.goal_right = [0.55, 0.02, -0.2], [0.55, -0.02, -0.2]
             self.assertEqual(build_simulation(sc).run()["yielded"], follower)
 
@@ -270,7 +358,9 @@ class TestRuns(unittest.TestCase):
         for m in (a, b):
             m.pop("wall_time_s")
             m.pop("controller_step_us")
-            self.assertGreater(m.pop("planning_time_s"), 0.0)  # a timing
+            self.assertGreater(m.pop("planning_time_s"), 0.0)  # timings, and what depends on them
+            m.pop("longest_plan_s")
+            m.pop("plans_over_budget")
         self.assertEqual(a, b)
 
 
@@ -309,10 +399,11 @@ class TestDisturbance(unittest.TestCase):
         (m, tel, status), (m2, tel2, status2) = runs
         disturbed = (tel[T["mode_left"]] == 2) | (tel[T["mode_right"]] == 2)
         self.assertGreater(disturbed.mean(), 0.9)
-        # Equal but for the two wall-clock timings the Context holds.
-        from systems.vp_apf_plus import PLANNING_TIME
+        # Equal but for the wall-clock timings the Context holds (and the count of plans over budget).
+        from systems.vp_apf_plus import OVER_BUDGET, PLANNING_TIME, WORST_PLAN
+        timings = [PLANNING_TIME, WORST_PLAN, OVER_BUDGET]
         np.testing.assert_array_equal(np.delete(tel, T["update_time_us"], 0), np.delete(tel2, T["update_time_us"], 0))
-        np.testing.assert_array_equal(np.delete(status, PLANNING_TIME, 0), np.delete(status2, PLANNING_TIME, 0))
+        np.testing.assert_array_equal(np.delete(status, timings, 0), np.delete(status2, timings, 0))
         self.assertTrue((status[PLANNING_TIME] > 0.0).all())  # the initialization event's plan, kept
         self.assertEqual((tel[T["update_time_us"]] > 0.0).sum(), round(sc.duration / sc.control_period))
         self.assertEqual(m["min_distance_m"], m2["min_distance_m"])

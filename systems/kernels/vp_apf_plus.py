@@ -18,15 +18,22 @@ from systems.kernels.layout import LawKernels, law_tables, read_vp_apf_plus, sta
 from systems.kernels.linalg import add_damped_pinv, dot, dot_n, mat_mat_into, mat_vec, norm, null_space_projector
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
-# PLANNING_TIME (the wall time of the plans so far, s) is written by the planning events, never here.
-S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME = range(10)
-MEMORY = 10
+# Written by the planning events, never here: PLANNING_TIME (the plans' wall time so far, s), ARRIVAL
+# (when the plan being made takes over, s; inf: none pending), TAKEN (1 from that update until the
+# next supervisory event installs it), OVER_BUDGET (plans whose wall time exceeded plan_budget_s),
+# WORST_PLAN (the longest plan's wall time, s). GOALS: the goals of the last update (6, for their speed).
+(S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME, ARRIVAL, TAKEN, OVER_BUDGET,
+ WORST_PLAN, GOALS) = range(15)
+MEMORY = GOALS + 6
 
 
 @jit
-def path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error, acceleration, dt):
+def path_reference(W, E, T, D, targets, shift, q_des, mem_old, mem, track_error, acceleration, dt):
     """The reference at progress s along the plan (W: waypoints, E: end-effector positions, T:
-    segment times, D: largest-joint distance left), and the progress's next value (in mem).
+    segment times, D: largest-joint distance left), and the progress's next value (in mem). `shift`
+    (2, 3) is how far each arm's goal has moved since the plan was made: the end-effector path is
+    shifted by it in proportion to the progress (none at the start, all at the end), so that a moved
+    goal is followed from the next update on, without a new plan.
 
     s advances at the segment's speed times the tracking gate (1 − e/track_error), e the largest
     joint error of the commanded posture, within the path's acceleration: ramped up from the last
@@ -37,7 +44,7 @@ def path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error, accele
         i = int(s)
         f = s - i
         q_ref = W[i] + f * (W[i + 1] - W[i])
-        p_ref = E[i] + f * (E[i + 1] - E[i])
+        p_ref = E[i] + f * (E[i + 1] - E[i]) + (s / (K - 1.0)) * shift
         error = 0.0  # the largest joint error of the commanded posture
         for j in range(len(q_ref)):
             error = max(error, abs(q_ref[j] - q_des[j]))
@@ -50,7 +57,7 @@ def path_reference(W, E, T, D, targets, q_des, mem_old, mem, track_error, accele
         mem[S] = min(s + s_dot * dt, K - 1.0)
         return q_ref, p_ref, s_dot * (W[i + 1] - W[i]), True
     mem[SPEED] = 0.0
-    return W[K - 1].copy(), targets.copy(), np.zeros(W.shape[1]), False
+    return W[K - 1].copy(), targets + shift, np.zeros(W.shape[1]), False
 
 
 @jit
@@ -149,12 +156,13 @@ def velocity_damper(qd, G, bound, passes):
 
 
 @jit
-def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, plan_flags, mem_old, mem, P, limits, seed,
-                    first_three, step, tel):
+def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, shift, goal_speed, plan_flags, mem_old, mem, P,
+                    limits, seed, first_three, step, tel):
     """One update of `vp_apf_plus` (systems/vp_apf_plus.py's docstring gives the equations).
 
-    g is the step's `Geometry`; plan_flags = (goal posture found, yielding arm or −1, conflict); P is a
-    `VpApfPlusRecord`.
+    g is the step's `Geometry`; plan_flags = (goal posture found, yielding arm or −1, conflict); shift
+    each arm's goal move since the plan (`path_reference`), goal_speed (2, 3) the goals' speed (fed
+    forward in proportion to the progress, as the shift is); P is a `VpApfPlusRecord`.
     Algorithm 1's disturbance (for an arm whose path is done, away from its target and slower than
     stall_speed) is drawn for this control step and added before the velocity damper. Returns
     (q̇, the disturbed arms as bits)."""
@@ -163,12 +171,13 @@ def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, plan_flags, m
     null_space = P.null_space > 0.0
     nv = J_E.shape[2]
 
-    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, D, targets, q_des, mem_old, mem, P.track_error,
+    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, D, targets, shift, q_des, mem_old, mem, P.track_error,
                                                   P.path_acceleration, P.dt)
     v_att, en = np.zeros((2, 3)), np.zeros(2)
+    ramp = min(mem_old[S] / (W.shape[0] - 1.0), 1.0) if W.shape[0] > 1 else 1.0
     for k in range(2):
-        v_att[k] = attraction_speed(p_ref[k] - p_E[k], P.zeta, P.p0)           # Eq 18, moving goal
-        en[k] = norm(targets[k] - p_E[k])                                     # Eq 15's goal distance
+        v_att[k] = attraction_speed(p_ref[k] - p_E[k], P.zeta, P.p0) + ramp * goal_speed[k]  # Eq 18, moving goal
+        en[k] = norm(targets[k] + shift[k] - p_E[k])                          # Eq 15's goal distance
     posture = limit_speed(q, q_ref, limits.q_lower, limits.q_upper, P.limit_band, P.limit_gain)
     if P.goal_posture > 0.0 and has_posture:
         posture += P.posture_gain * (q_ref - q)
@@ -241,18 +250,18 @@ def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, plan_flags, m
     return qd, stalled
 
 
-def pack_plan(W, E, T, D, targets, flags) -> np.ndarray:
+def pack_plan(W, E, T, D, targets, goals, flags) -> np.ndarray:
     """A plan's tables as the kernels' `plan` argument: one flat buffer (K, nq and the three flags,
-    small integers held exactly as floats, then W, E, T, D and the targets), which `plan_tables`
-    unpacks."""
+    small integers held exactly as floats, then W, E, T, D, the targets and the goals the plan was
+    made for), which `plan_tables` unpacks."""
     return np.concatenate([[W.shape[0], W.shape[1]], flags, W.ravel(), E.ravel(), T, D,
-                           targets.ravel()]).astype(float)
+                           targets.ravel(), goals.ravel()]).astype(float)
 
 
 @jit
 def plan_tables(plan):
-    """(W, E, T, D, targets, flags) from `pack_plan`'s buffer (views, and the flags as integers; see
-    `Plan`)."""
+    """(W, E, T, D, targets, goals, flags) from `pack_plan`'s buffer (views, and the flags as integers;
+    see `Plan`)."""
     K, nq = int(plan[0]), int(plan[1])
     flags = (int(plan[2]), int(plan[3]), int(plan[4]))
     i = 5
@@ -264,29 +273,42 @@ def plan_tables(plan):
     i += K - 1
     D = plan[i:i + K]
     i += K
-    return W, E, T, D, plan[i:i + 6].reshape((2, 3)), flags
+    return W, E, T, D, plan[i:i + 6].reshape((2, 3)), plan[i + 6:i + 12].reshape((2, 3)), flags
 
 
 @jit
-def vp_apf_plus_step(state, plan, geometry, x, floats, ints, step):
+def vp_apf_plus_step(state, plan, goals, geometry, x, floats, ints, step):
     """`vp_apf_plus_law` and the command on a step's geometry. x's memory holds its current values on
     entry (Drake's discrete update starts from a copy of the state) and its next ones on return;
-    `plan` is `Plan.table` (`pack_plan`). Returns the disturbed arms (bit k: arm k)."""
+    `plan` is `Plan.table` (`pack_plan`), `goals` (2, 3) this step's goals. Returns the disturbed arms
+    (bit k: arm k)."""
     tables = law_tables(floats, ints)
     desired, tel, mem = state_parts(x, tables.limits.nq)
-    W, E, T, D, targets, plan_flags = plan_tables(plan)
+    W, E, T, D, targets, plan_goals, plan_flags = plan_tables(plan)
+    P = read_vp_apf_plus(tables.prm)
+    shift = goals - plan_goals  # the goals' move since the plan: followed at once (`path_reference`)
+    goal_speed = np.zeros((2, 3))
+    for k in range(2):  # a goal that moves no faster than the path: its speed fed forward; a jump: not
+        for c in range(3):
+            goal_speed[k, c] = (goals[k, c] - mem[GOALS + 3 * k + c]) / P.dt
+            mem[GOALS + 3 * k + c] = goals[k, c]
+        if norm(goal_speed[k]) > P.path_speed:
+            goal_speed[k] = 0.0
+    if plan_flags[1] >= 0:
+        shift[plan_flags[1]] = 0.0  # a yielding arm keeps the posture it yields to
+        goal_speed[plan_flags[1]] = 0.0
     nq = tables.limits.nq
     qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], geometry, tables.mask, tables.on_ee, W, E, T, D, targets,
-                                  plan_flags, mem.copy(), mem, read_vp_apf_plus(tables.prm), tables.limits,
-                                  tables.seed, tables.first_three, step, tel)
+                                  shift, goal_speed, plan_flags, mem.copy(), mem, P, tables.limits, tables.seed,
+                                  tables.first_three, step, tel)
     command(desired, qd, tables.limits)
     return stalled
 
 
 @jit
-def vp_apf_plus_update(state, plan, x, floats, ints, step):
+def vp_apf_plus_update(state, plan, goals, x, floats, ints, step):
     """The compiled path's vp_apf_plus update: the serial chains' geometry, then `vp_apf_plus_step`."""
-    return vp_apf_plus_step(state, plan, chains_geometry(state, floats, ints), x, floats, ints, step)
+    return vp_apf_plus_step(state, plan, goals, chains_geometry(state, floats, ints), x, floats, ints, step)
 
 
 VP_APF_PLUS = LawKernels(vp_apf_plus_step, vp_apf_plus_update)
