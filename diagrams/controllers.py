@@ -4,7 +4,8 @@ the avoidance laws, SceneGraph's query object) and drives the station's `desired
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import (ConstantVectorSource, DiscreteTimeDelay, LogVectorOutput, MatrixGain,
+                                        ZeroOrderHold)
 
 from diagrams.scenario import Scenario, ScenarioError
 from diagrams.station import DualArmStation
@@ -27,9 +28,10 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         hold = builder.AddNamedSystem("hold", ConstantVectorSource(np.r_[station.q0, np.zeros(nv)]))
         builder.Connect(hold.get_output_port(), station.desired_state_input)
         return None
+    state = estimated_state(builder, station, scenario)
     if scenario.method == "diffik_qp":
         from diagrams.diffik_qp import add_diffik_qp
-        glue = add_diffik_qp(builder, station, scenario)
+        glue = add_diffik_qp(builder, station, scenario, state=state)
         log_controller_outputs(builder, station, controller_outputs(builder, glue), scenario.control_period)
         return glue
     try:
@@ -40,12 +42,35 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
     if isinstance(law, ApfLawBase):
         law.compile_kernels()  # here, not inside any timed run
     if law.HasInputPort("estimated_state"):
-        builder.Connect(station.state_output, law.GetInputPort("estimated_state"))
+        builder.Connect(state, law.GetInputPort("estimated_state"))
         builder.Connect(station.query_output, law.GetInputPort("query_object"))
     outputs = controller_outputs(builder, law)
     log_controller_outputs(builder, station, outputs, scenario.control_period)
     builder.Connect(outputs["desired_state"], station.desired_state_input)
     return law
+
+
+def estimated_state(builder, station: DualArmStation, scenario: Scenario):
+    """The state the controller reads: the plant's, or with `state_delay_s` the plant's of that long
+    ago (Drake's DiscreteTimeDelay at the plant's step), predicted forward by the delay where
+    `state_prediction` (q + delay · v: a MatrixGain, no Python)."""
+    if scenario.state_delay_s == 0.0:
+        return station.state_output
+    nq, nv = station.plant.num_positions(), station.plant.num_velocities()
+    h = scenario.plant_config.time_step
+    n = round(scenario.state_delay_s / h)
+    # Sampled at the plant's step, read by an update at t before the sampler's own update at t (Drake
+    # updates simultaneous events from the same state): one step of the delay is the sampling itself.
+    delay = builder.AddNamedSystem("state_delay", ZeroOrderHold(h, nq + nv) if n == 1 else DiscreteTimeDelay(
+        update_sec=h, delay_time_steps=n - 1, vector_size=nq + nv))
+    builder.Connect(station.state_output, delay.get_input_port())
+    if not scenario.state_prediction:
+        return delay.get_output_port()
+    predict = np.eye(nq + nv)
+    predict[:nq, nq:] = scenario.state_delay_s * np.eye(nq, nv)  # q̇ = v (the laws' robots: revolute joints)
+    predictor = builder.AddNamedSystem("state_predictor", MatrixGain(predict))
+    builder.Connect(delay.get_output_port(), predictor.get_input_port())
+    return predictor.get_output_port()
 
 
 def controller_outputs(builder, system) -> dict:

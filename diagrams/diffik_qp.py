@@ -48,7 +48,7 @@ class _QpFailedCounted(logging.Filter):
 _QP_FAILED = _QpFailedCounted()
 
 
-def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffIkIntegrator:
+def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario, state=None) -> DiffIkIntegrator:
     log = logging.getLogger("drake")
     if _QP_FAILED not in log.filters:
         log.addFilter(_QP_FAILED)
@@ -80,7 +80,7 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario) -> DiffI
     goals = builder.AddNamedSystem("diffik_qp_goals", ConstantValueSource(AbstractValue.Make(bus)))
     posture = builder.AddNamedSystem("diffik_qp_posture", ConstantVectorSource(station.q0))
     positions = builder.AddNamedSystem("diffik_qp_positions", MatrixGain(selection(np.arange(nq), nq + nv)))
-    builder.Connect(station.state_output, positions.get_input_port())
+    builder.Connect(station.state_output if state is None else state, positions.get_input_port())
     builder.Connect(positions.get_output_port(), dik.get_input_port_position())
     builder.Connect(posture.get_output_port(), dik.get_input_port_nominal_posture())
     builder.Connect(goals.get_output_port(), dik.get_input_port_desired_cartesian_poses())

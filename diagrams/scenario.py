@@ -59,6 +59,22 @@ class PidParams:
 
 
 @dataclass
+class Push:
+    """An external force on one arm's end-effector (a person, a collision with the world).
+
+    Args:
+        arm: left or right.
+        force: [N] in the world frame, at the end-effector frame's origin.
+        start_s, duration_s: [s], when and how long it acts.
+    """
+
+    arm: str = "left"
+    force: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    start_s: float = 0.0
+    duration_s: float = 0.1
+
+
+@dataclass
 class Scenario:
     """One simulated task for the dual-arm robot.
 
@@ -92,6 +108,12 @@ class Scenario:
             stage; `tests/test_scenarios.py` checks it against RK3), no real-time pacing.
         method: one of hold, quintic, t_apf, vp_apf, vp_apf_plus, diffik_qp.
         seed: seed of the random disturbance (Algorithm 1) and of anything else random.
+        state_delay_s: [s], how late the controller sees the plant's state (a whole number of plant
+            steps; Drake's DiscreteTimeDelay on its `estimated_state`): a robot's sensing and
+            communication latency. 0: none.
+        state_prediction: the controller sees the delayed state predicted forward by state_delay_s
+            (q + state_delay_s · v, a MatrixGain); false: the delayed state itself.
+        pushes: external forces on the end-effectors during the run (`Push`).
         quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
         pid: joint PID gains.
         vp_apf, t_apf: parameters of the two potential-field laws of the paper.
@@ -123,6 +145,9 @@ class Scenario:
         publish_every_time_step=False))
     method: str = "vp_apf"
     seed: int = 0
+    state_delay_s: float = 0.0
+    state_prediction: bool = True
+    pushes: list[Push] = field(default_factory=list)
     quintic_move_time: float = 5.0
     pid: PidParams = field(default_factory=PidParams)
     vp_apf: VpApfParams = field(default_factory=VpApfParams)
@@ -302,8 +327,17 @@ def _check_shapes(data: dict, schema, prefix: str = "") -> None:
 
 
 def _check_list(value, item, name: str) -> None:
-    """A list of numbers (item float) or of lists of numbers (item list[float])."""
+    """A list of numbers (item float), of lists of numbers (item list[float]) or of records (item a
+    dataclass: each checked as a block)."""
     nested = typing.get_origin(item) is list
+    if _schema_fields(item) is not None:
+        if not isinstance(value, list):
+            raise ValueError(f"{name} must be a list of mappings, got {_shown(value)}")
+        for i, x in enumerate(value):
+            if not isinstance(x, dict):
+                raise ValueError(f"{name}[{i}] must be a mapping of its fields, got {_shown(x)}")
+            _check_shapes(x, item, f"{name}[{i}].")
+        return
     if not isinstance(value, list):
         raise ValueError(f"{name} must be a list of {'rows of numbers' if nested else 'numbers'}, got {_shown(value)}")
     for i, x in enumerate(value):
@@ -352,6 +386,17 @@ def validate(s: Scenario) -> None:
         _positive(name, getattr(s, name))
     _validate_drake_configs(s)
     _positive("safety_distance", s.safety_distance, allow_zero=True)
+    _positive("state_delay_s", s.state_delay_s, allow_zero=True)
+    for i, push in enumerate(s.pushes):
+        if push.arm not in ("left", "right"):
+            raise ScenarioError(f"pushes[{i}].arm must be left or right, got {push.arm!r}")
+        _finite(f"pushes[{i}].force", push.force, 3)
+        _positive(f"pushes[{i}].start_s", push.start_s, allow_zero=True)
+        _positive(f"pushes[{i}].duration_s", push.duration_s)
+    steps = s.state_delay_s / s.plant_config.time_step
+    if abs(steps - round(steps)) > 1e-6:
+        raise ScenarioError(f"state_delay_s {s.state_delay_s} is not a whole number of plant steps "
+                            f"(plant_config.time_step {s.plant_config.time_step})")
     if not s.robot.strip():
         raise ScenarioError("robot is empty: give the model file of both arms (a path or a package:// URL)")
     if s.left_model == s.right_model and not (s.left_ee_frame and s.right_ee_frame

@@ -328,6 +328,7 @@ class DualArmStation:
         name: station
         input_ports:
         - desired_state
+        - applied_spatial_force (optional: external forces on the plant's bodies)
         output_ports:
         - state
         - query_object
@@ -485,6 +486,13 @@ def add_dual_arm_station(builder: DiagramBuilder, scenario: Scenario) -> DualArm
     station = make_dual_arm_station(scenario)
     builder.AddSystem(station.diagram)
     period, d = scenario.control_period, station.diagram
+    if scenario.pushes:
+        from systems.push import PushSource
+        ee = {a.name: a.ee_frame for a in station.arms}
+        pushes = builder.AddNamedSystem("pushes", PushSource([
+            (ee[p.arm].body().index(), ee[p.arm].GetFixedPoseInBodyFrame().translation(), p.force, p.start_s,
+             p.duration_s) for p in scenario.pushes]))
+        builder.Connect(pushes.get_output_port(), d.GetInputPort("applied_spatial_force"))
     station.loggers.update({
         "state": LogVectorOutput(d.GetOutputPort("state"), builder, period),
         "torque": LogVectorOutput(d.GetOutputPort("net_actuation"), builder, period),
@@ -536,6 +544,7 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
         scene_graph.model_inspector(), arm_geometry=arm_geometry_if_needed(plant, scene_graph, arms)))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
     builder.ExportInput(desired.get_input_port(), "desired_state")
+    builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(plant.get_net_actuation_output_port(), "net_actuation")
