@@ -368,6 +368,11 @@ def run_bench_cli(args) -> int:
     _writable(args.json, "--json")
     _writable(args.plots, "--plots", folder=True)
     _writable(tasks_file, "the tasks file")
+    try:  # a tasks file it must not touch: refused before anything is compiled
+        bench.finished_tasks(tasks_file, args.resume, bench.bench_header(args.seed, args.methods, args.duration,
+                                                                          settings, grid, robot))
+    except bench.ResumeError as e:
+        raise ScenarioError(str(e)) from None
     from diagrams.compile_kernels import ensure_compiled
     ensure_compiled()  # once here, not in each worker; the runs' wall times hold no compile
     try:

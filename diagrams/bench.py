@@ -460,7 +460,8 @@ class DaskUnavailable(ValueError):
     """--dask without Dask's distributed package, or with a scheduler that cannot be reached."""
 
 
-def _header(seed, methods, duration, settings, grid=(), robot=None) -> dict:
+def bench_header(seed, methods, duration, settings, grid=(), robot=None) -> dict:
+    """The header line of a benchmark's tasks file (what `--resume` must match)."""
     h = {"seed": seed, "methods": list(methods), "duration_s": duration,
          "settings": [f"{b}.{k}={v}" for b, k, v in settings]}
     if robot is not None:
@@ -585,22 +586,30 @@ def _results(items, workers: int, dask: str | None):
         pool.join()
 
 
+def finished_tasks(tasks_file, resume: bool, header: dict) -> dict:
+    """The tasks `tasks_file` already holds of the benchmark `header` names, where `resume`; raises
+    ResumeError for a file of another benchmark, or, without `resume`, of an unfinished one (its
+    work is not overwritten by a fresh start)."""
+    if tasks_file is None or not os.path.exists(tasks_file):
+        return {}
+    if resume:
+        return read_tasks_file(tasks_file, header)
+    left = unfinished_tasks(tasks_file)
+    if left:
+        raise ResumeError(f"{tasks_file} holds {left} finished task{'s' if left > 1 else ''} of a benchmark that "
+                          "did not finish: the same command with --resume continues it; remove the file to start over")
+    return {}
+
+
 def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=(),
               tasks_file=None, resume: bool = False, grid=(), dask: str | None = None, robot: str | None = None) -> dict:
     """Every method on n tasks per family, for every grid combination (`combinations`). Each finished
     task is appended to `tasks_file` (one JSON line, after a header line naming the benchmark) as it
     completes; with `resume`, the tasks already there are not run again. The result does not depend on
     workers, the executor (`dask`) or resumes (timings and memory aside)."""
-    header = _header(seed, methods, duration, settings, grid, robot)
+    header = bench_header(seed, methods, duration, settings, grid, robot)
     combos = combinations(settings, grid)
-    done = {}
-    if tasks_file is not None and resume and os.path.exists(tasks_file):
-        done = read_tasks_file(tasks_file, header)
-    elif tasks_file is not None and os.path.exists(tasks_file):
-        left = unfinished_tasks(tasks_file)
-        if left:  # an interrupted benchmark's work is not overwritten by a fresh start
-            raise ResumeError(f"{tasks_file} holds {left} finished task{'s' if left > 1 else ''} of a benchmark that "
-                              "did not finish: the same command with --resume continues it; remove the file to start over")
+    done = finished_tasks(tasks_file, resume, header)
     keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in FAMILIES for i in range(n)]
     kept = dict(done)  # the file keeps every task it had, also those beyond this n
     done = {k: done[k] for k in keys if k in done}

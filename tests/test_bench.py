@@ -320,7 +320,7 @@ class TestBenchLosesNothing(unittest.TestCase):
     def test_resume_refuses_another_benchmark(self):
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "b.json"
-            bench.tasks_file_for(path).write_text(json.dumps(bench._header(9, ["quintic"], 1.0, ())) + "\n")
+            bench.tasks_file_for(path).write_text(json.dumps(bench.bench_header(9, ["quintic"], 1.0, ())) + "\n")
             r = subprocess.run(self._bench(path, "--resume"), capture_output=True, text=True, cwd=ROOT, timeout=300)
             self.assertEqual(r.returncode, 2)
             self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)

@@ -132,6 +132,7 @@ class TestRunsSurviveTheQuery(unittest.TestCase):
         with mock.patch.object(ArmClearanceMonitor, "_calc_min_distance", failing), contextlib.redirect_stderr(err):
             rc = run_sim.main(["--duration", "0.3"])
         self.assertEqual(rc, 1)
-        lines = err.getvalue().strip().splitlines()
+        from systems.kernels import NOTICE  # a first law in this process may say how its kernels run
+        lines = [x for x in err.getvalue().strip().splitlines() if not x.startswith(NOTICE)]
         self.assertEqual(len(lines), 1, err.getvalue())
         self.assertRegex(lines[0], r"^error: the run failed at t = 0\.1\d* s.*boom")
