@@ -56,6 +56,9 @@ def _scenario_options(p, method: bool = True) -> None:
         p.add_argument("--method", help=f"one of {', '.join(METHODS)} (default: the scenario's)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the simulation by the wall clock (real-time rate 1.0) and report the control "
+                        "periods that started late (missed_control_periods)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -129,6 +132,8 @@ def _scenario(args):
         sc.duration = args.duration
     if args.seed is not None:
         sc.seed = args.seed
+    if getattr(args, "realtime", False):
+        sc.simulator_config.target_realtime_rate = 1.0
     validate(sc)
     return sc
 
@@ -170,6 +175,9 @@ def summary(m: dict, json_path: Path | None = None) -> str:
                   + (f", update {step['median']:.0f} µs median" if step else "")
                   + (" with the kernels interpreted" if m.get("kernels") == "python" else "")
                   + (f", planning {m['planning_time_s']:.2f} s" if m.get("planning_time_s") is not None else "") + ")"))
+    if m.get("realtime_rate"):
+        lines.append(("real time", f"{m['missed_control_periods']} control periods started late "
+                                   f"(worst {m['worst_lateness_s'] * 1e3:.1f} ms) at real-time rate {m['realtime_rate']:g}"))
     note = pid_note(m)
     if note:
         lines.append(("joint PIDs", note))

@@ -43,6 +43,15 @@ def _kernels(controller):
     return kernels.MODE
 
 
+def _realtime(sim) -> dict:
+    """A run paced at a real-time rate: `realtime_rate` and its `RealtimeMonitor`'s summary."""
+    monitor = sim.station.realtime_monitor
+    if monitor is None:
+        return {"realtime_rate": None, "missed_control_periods": None, "worst_lateness_s": None}
+    return {"realtime_rate": sim.scenario.simulator_config.target_realtime_rate,
+            **monitor.summary(sim.simulator.get_context())}
+
+
 def _law_summary(sim) -> dict:
     """`yielded` (the arm that yielded, or None), and for vp_apf_plus its replans, plan kind and
     planning time."""
@@ -140,6 +149,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "backend_reason": getattr(sim.controller, "backend_reason", None),
         "kernels": _kernels(sim.controller),
         **_law_summary(sim),
+        **_realtime(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),
         **pid_stability(sim, t, x[:nq]),

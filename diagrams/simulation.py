@@ -213,6 +213,9 @@ def build_simulation(scenario: Scenario, meshcat=None, check_reach: bool = True,
     if meshcat is not None:
         from diagrams.replay import add_replay
         visualizer = add_replay(builder, station, scenario, meshcat)
+    if scenario.simulator_config.target_realtime_rate > 0.0:  # paced by the wall clock: how late it runs
+        from systems.realtime_monitor import RealtimeMonitor
+        station.realtime_monitor = builder.AddNamedSystem("realtime_monitor", RealtimeMonitor(scenario.control_period))
     sim = assemble(builder, station, scenario, controller, visualizer)
     refuse_overlapping_start(sim)
     return sim

@@ -351,6 +351,7 @@ class DualArmStation:
     pid_mode: str = "apparent_inertia"  # or inverse_dynamics (`pid_mode`)
     pid_mode_reason: str = ""
     loggers: dict = field(default_factory=dict)  # the caller's: name -> VectorLogSink
+    realtime_monitor: object = None  # the caller's, in a run paced by the wall clock (`RealtimeMonitor`)
 
     @property
     def desired_state_input(self):

@@ -1,0 +1,45 @@
+"""Runs paced by the wall clock (`--realtime`): the control periods that start late are counted."""
+
+import time
+import unittest
+from unittest import mock
+
+from diagrams.scenario import load_scenario
+from diagrams.simulation import build_simulation
+from systems.vp_apf_plus import VpApfPlusController
+
+
+def crossing(method, duration):
+    sc = load_scenario("crossing")
+    sc.method, sc.duration = method, duration
+    sc.simulator_config.target_realtime_rate = 1.0
+    return sc
+
+
+class TestRealtime(unittest.TestCase):
+    def test_a_paced_run_takes_its_simulated_time_and_reports_lateness(self):
+        m = build_simulation(crossing("vp_apf", 1.0)).run()
+        self.assertGreaterEqual(m["wall_time_s"], 0.95)
+        self.assertEqual(m["realtime_rate"], 1.0)
+        self.assertIsInstance(m["missed_control_periods"], int)
+        self.assertGreaterEqual(m["worst_lateness_s"], 0.0)
+        unpaced = build_simulation(load_scenario("crossing")).run()
+        self.assertIsNone(unpaced["missed_control_periods"])
+
+    def test_a_supervisory_event_that_blocks_makes_the_next_periods_late(self):
+        """An event that takes 0.2 s of wall time at t = 0.5 s (a plan computed where it is asked
+        for): the updates after it start late until the simulator has caught up."""
+        real = VpApfPlusController._supervise
+
+        def slow(self, context, state):
+            if abs(context.get_time() - 0.5) < 1e-9:
+                time.sleep(0.2)
+            return real(self, context, state)
+        with mock.patch.object(VpApfPlusController, "_supervise", slow):
+            m = build_simulation(crossing("vp_apf_plus", 1.0)).run()
+        self.assertGreaterEqual(m["worst_lateness_s"], 0.1)  # the pacing had some of it in hand
+        self.assertGreaterEqual(m["missed_control_periods"], 10)
+
+
+if __name__ == "__main__":
+    unittest.main()
