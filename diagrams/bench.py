@@ -401,6 +401,7 @@ def summarize(records: list[dict], methods) -> dict:
                                        if steps else None),
                 "plans_over_budget": (sum(r.get("plans_over_budget") or 0 for r in rs)
                                       if any(r.get("plans_over_budget") is not None for r in rs) else None),
+                "longest_plan_s": _dist(r.get("longest_plan_s") for r in rs),
             }
     return out
 
