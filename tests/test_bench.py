@@ -143,8 +143,8 @@ class TestBenchRun(unittest.TestCase):
 
 
 def strip(d):
-    """A bench JSON without its measurements (timings, memory), executor and resume count: everything
-    else must match whatever ran it."""
+    """A bench JSON without its measurements (timings, what counts them, memory), executor and resume
+    count: everything else must match whatever ran it."""
     d = json.loads(json.dumps(d))
     for key in ("resumed_tasks", "executor", "max_worker_rss_mib"):
         d.pop(key, None)
@@ -152,11 +152,11 @@ def strip(d):
     for methods in blocks:
         for fams in methods.values():
             for metrics in fams.values():
-                metrics.pop("controller_step_us")
+                for key in ("controller_step_us", "longest_plan_s", "plans_over_budget"):  # wall-clock ones
+                    metrics.pop(key, None)
     for t in d["tasks"]:
-        t.pop("controller_step_us", None)
-        t.pop("planning_time_s", None)
-        t.pop("worker_rss_mib", None)
+        for key in ("controller_step_us", "planning_time_s", "longest_plan_s", "plans_over_budget", "worker_rss_mib"):
+            t.pop(key, None)
     return d
 
 
