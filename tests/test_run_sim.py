@@ -73,7 +73,9 @@ class TestCli(unittest.TestCase):
                     self.assertEqual(run_sim.main(["crossing", "--method", method, "--duration", "2", "--seed", "4",
                                                    "--json", str(out)]), 0)
                     m = json.loads(out.read_text())
-                    m.pop("wall_time_s"), m.pop("controller_step_us"), m.pop("planning_time_s")
+                    for key in ("wall_time_s", "controller_step_us", "planning_time_s", "longest_plan_s",
+                                "plans_over_budget"):  # wall-clock measurements, and what counts them
+                        m.pop(key)
                     runs.append(m)
                 with self.subTest(method):
                     self.assertEqual(runs[0], runs[1])
