@@ -39,7 +39,7 @@ from pathlib import Path
 from diagrams.scenario import METHODS, ScenarioError, SimulationError, builtin_scenarios, load_scenario, validate
 
 
-COMMANDS = ("run", "compare", "bench", "perf", "list")
+COMMANDS = ("run", "compare", "bench", "perf", "driver", "control", "list")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -114,6 +114,19 @@ def _parser() -> argparse.ArgumentParser:
     perf.add_argument("--robot", metavar="NAME|FILE", help="time a robot's crossing task (the benchmark's crossing "
                       "task 0 of seed 0 on it) instead of the paper scenario")
     perf.add_argument("--json", type=Path, help="write the result (every repeat, the targets) to this file")
+
+    for role, text in (("driver", "the robot over LCM: the simulated station, publishing each arm's status and "
+                                  "following the commands it receives, at real-time rate"),
+                       ("control", "the law over LCM: the statuses in, the scenario's law, the commands out, at "
+                                   "real-time rate; a summary and --json from the statuses received")):
+        lcm = sub.add_parser(role, help=text, description=text[0].upper() + text[1:] + " (diagrams/lcm_robot.py).")
+        lcm.add_argument("scenario", nargs="?", default="crossing", help="built-in scenario name (default: crossing)")
+        lcm.add_argument("--scenario-file", type=Path, help="load a scenario YAML file instead")
+        lcm.add_argument("--duration", type=float, help="seconds to run (default: the scenario's; Ctrl-C stops)")
+        lcm.add_argument("--lcm-url", help="the LCM bus (default: the scenario's lcm.url)")
+        if role == "control":
+            lcm.add_argument("--method", help="t_apf, vp_apf or vp_apf_plus (default: the scenario's)")
+            lcm.add_argument("--json", type=Path, help="write the metrics to this file")
 
     sub.add_parser("list", help="list the built-in scenarios and methods", description="List the scenarios and methods.")
     return p
@@ -420,6 +433,68 @@ def run_bench_cli(args) -> int:
     return 0
 
 
+def run_lcm_cli(args, role: str) -> int:
+    """`driver` or `control`: one side of the LCM split, paced at real-time rate 1.0 (Ctrl-C stops)."""
+    sc = load_scenario(args.scenario, path=args.scenario_file)
+    if role == "control" and args.method is not None:
+        sc.method = args.method
+    if args.duration is not None:
+        sc.duration = args.duration
+    if args.lcm_url is not None:
+        sc.lcm.url = args.lcm_url
+    validate(sc)
+    if role == "control" and sc.method not in ("t_apf", "vp_apf", "vp_apf_plus"):
+        raise ScenarioError(f"control runs the potential-field laws (t_apf, vp_apf, vp_apf_plus), not {sc.method}")
+    if role == "control":
+        _writable(args.json, "--json")
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.lcm import LcmInterfaceSystem
+    from diagrams import lcm_robot
+    from systems.realtime_monitor import RealtimeMonitor
+    try:
+        lcm = DrakeLcm(sc.lcm.url)
+    except RuntimeError as e:
+        raise ScenarioError(f"lcm.url {sc.lcm.url!r}: {str(e).strip().splitlines()[-1]}") from None
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    part = lcm_robot.build_driver(builder, sc, lcm) if role == "driver" else lcm_robot.build_control(builder, sc, lcm)
+    monitor = builder.AddNamedSystem("realtime_monitor", RealtimeMonitor(sc.control_period))
+    simulator = Simulator(builder.Build())
+    if role == "driver":
+        part.plant.SetPositions(part.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), part.q0)
+    simulator.set_target_realtime_rate(1.0)
+    stopped = False
+    try:
+        simulator.AdvanceTo(sc.duration)
+    except KeyboardInterrupt:
+        stopped = True
+    root = simulator.get_context()
+    lateness = monitor.summary(root)
+    if role == "driver":
+        print(f"driver: {root.get_time():.2f} s at real-time rate 1, {lateness['missed_control_periods']} control "
+              f"periods late (worst {lateness['worst_lateness_s'] * 1e3:.1f} ms)" + (", stopped by Ctrl-C" if stopped else ""))
+        return 130 if stopped else 0
+    m = {**lcm_robot.control_metrics(part, root, sc), **lateness}
+    d = m["min_distance_m"]
+    print(f"control: {sc.method} on {sc.description or 'custom'} over LCM, {m['sim_time_s']:.2f} s"
+          + (", stopped by Ctrl-C" if stopped else ""))
+    print(f"min distance  " + (f"{d:.4f} m against d = {sc.safety_distance:.3f} m: {'kept' if d >= sc.safety_distance else 'VIOLATED'}"
+                               if d is not None else "no status received"))
+    for name in ("left", "right"):
+        if m["reached"][name]:
+            print(f"{name + ' arm':14s}reached its goal at {m['time_to_goal_s'][name]:.2f} s")
+        else:
+            print(f"{name + ' arm':14s}not reached: {m['goal_error_m'][name]:.3f} m from its goal")
+    print(f"statuses      " + ", ".join(f"{n}: {c['received']} received, {c['stale']} stale, {c['refused']} refused"
+                                       for n, c in m["statuses"].items())
+          + f"; held {m['held_s']:.2f} s; {m['missed_control_periods']} control periods late")
+    if args.json:
+        _write_json(args.json, m)
+    return 130 if stopped else 0
+
+
 def run_perf_cli(args) -> int:
     if args.repeat < 1:
         raise ScenarioError("--repeat must be at least 1")
@@ -487,6 +562,8 @@ def main(argv=None) -> int:
             return run_bench_cli(args)
         if command == "perf":
             return run_perf_cli(args)
+        if command in ("driver", "control"):
+            return run_lcm_cli(args, command)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration must be positive, got {args.duration}")
         return run_compare(args) if command == "compare" else run_single(args)

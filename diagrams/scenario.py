@@ -75,6 +75,26 @@ class Push:
 
 
 @dataclass
+class LcmConfig:
+    """How `run_sim.py driver` and `control` talk (`diagrams.lcm_robot`).
+
+    Args:
+        url: the LCM bus (udpm on this machine's loopback by default; memq:// within one process).
+        status_channel, command_channel: each arm's channels; {arm} is LEFT or RIGHT.
+        status_period: [s], how often the driver publishes each arm's status (Franka: 1 kHz).
+        status_timeout: [s], the controller commands hold without a valid status this long.
+        command_timeout: [s], the driver holds its arms without a valid command this long.
+    """
+
+    url: str = "udpm://239.255.76.67:7667?ttl=0"
+    status_channel: str = "VP_APF_STATUS_{arm}"
+    command_channel: str = "VP_APF_COMMAND_{arm}"
+    status_period: float = 0.001
+    status_timeout: float = 0.05
+    command_timeout: float = 0.05
+
+
+@dataclass
 class Scenario:
     """One simulated task for the dual-arm robot.
 
@@ -114,6 +134,7 @@ class Scenario:
         state_prediction: the controller sees the delayed state predicted forward by state_delay_s
             (q + state_delay_s · v, a MatrixGain); false: the delayed state itself.
         pushes: external forces on the end-effectors during the run (`Push`).
+        lcm: the LCM bus and channels of `run_sim.py driver` and `control` (`LcmConfig`).
         quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
         pid: joint PID gains.
         vp_apf, t_apf: parameters of the two potential-field laws of the paper.
@@ -148,6 +169,7 @@ class Scenario:
     state_delay_s: float = 0.0
     state_prediction: bool = True
     pushes: list[Push] = field(default_factory=list)
+    lcm: LcmConfig = field(default_factory=LcmConfig)
     quintic_move_time: float = 5.0
     pid: PidParams = field(default_factory=PidParams)
     vp_apf: VpApfParams = field(default_factory=VpApfParams)
@@ -387,6 +409,11 @@ def validate(s: Scenario) -> None:
     _validate_drake_configs(s)
     _positive("safety_distance", s.safety_distance, allow_zero=True)
     _positive("state_delay_s", s.state_delay_s, allow_zero=True)
+    for name in ("status_period", "status_timeout", "command_timeout"):
+        _positive(f"lcm.{name}", getattr(s.lcm, name))
+    for name in ("status_channel", "command_channel"):
+        if "{arm}" not in getattr(s.lcm, name):
+            raise ScenarioError(f"lcm.{name} {getattr(s.lcm, name)!r} needs {{arm}} (LEFT or RIGHT) in it")
     for i, push in enumerate(s.pushes):
         if push.arm not in ("left", "right"):
             raise ScenarioError(f"pushes[{i}].arm must be left or right, got {push.arm!r}")

@@ -1,0 +1,144 @@
+"""The law over LCM (`diagrams/lcm_robot.py`): the driver and the controller in lockstep on one
+in-memory bus (memq), each fault the split must survive, and the two processes on this machine's
+loopback (udpm, ttl 0)."""
+
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+import pytest
+from drake import lcmt_panda_status
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from diagrams.lcm_robot import build_control, build_driver, control_metrics
+from diagrams.scenario import load_scenario
+from diagrams.simulation import run
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Lockstep:
+    """Driver and controller on one memq bus, advanced in turns, every plant step."""
+
+    def __init__(self, method="vp_apf", duration=3.0):
+        self.sc = load_scenario("crossing")
+        self.sc.method, self.sc.duration = method, duration
+        self.lcm = DrakeLcm("memq://")
+        b = DiagramBuilder()
+        self.station = build_driver(b, self.sc, self.lcm)
+        self.driver = Simulator(b.Build())
+        plant = self.station.plant
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(self.driver.get_mutable_context()), self.station.q0)
+        b = DiagramBuilder()
+        self.ctl = build_control(b, self.sc, self.lcm)
+        self.control = Simulator(b.Build())
+        self.driver.Initialize()
+        self.control.Initialize()
+        self.t = 0.0
+
+    def advance(self, t, driver=True, control=True):
+        while self.t < t - 1e-9:
+            self.t = round(self.t + 0.001, 9)
+            if driver:
+                self.driver.AdvanceTo(self.t)
+            self.lcm.HandleSubscriptions(0)
+            if control:
+                self.control.AdvanceTo(self.t)
+            self.lcm.HandleSubscriptions(0)
+
+    def port(self, simulator, system, name):
+        return system.GetOutputPort(name).Eval(system.GetMyContextFromRoot(simulator.get_context()))
+
+
+class TestLockstep(unittest.TestCase):
+    def test_the_crossing_task_over_lcm_has_the_closed_loops_outcome(self):
+        """vp_apf through the LCM split reaches both goals and keeps d, as in the closed simulation
+        (the statuses one control period older than the plant's state there)."""
+        run_ = Lockstep("vp_apf", 3.0)
+        run_.advance(3.0)
+        m = control_metrics(run_.ctl, run_.control.get_context(), run_.sc)
+        closed = run(load_scenario("crossing"))
+        self.assertEqual(m["reached"], closed["reached"])
+        self.assertGreaterEqual(m["min_distance_m"], run_.sc.safety_distance)
+        self.assertEqual(m["statuses"]["left"]["refused"], 0)
+        for side in ("left", "right"):
+            self.assertAlmostEqual(m["time_to_goal_s"][side], closed["time_to_goal_s"][side], delta=0.2)
+
+    def test_without_statuses_the_controller_commands_hold(self):
+        """The driver stops (killed): within the 50 ms timeout the controller's command is the last
+        position it saw, at zero velocity."""
+        r = Lockstep("vp_apf", 2.0)
+        r.advance(0.8)
+        self.assertEqual(r.port(r.control, r.ctl.statuses, "healthy")[0], 1.0)
+        r.advance(0.9, driver=False)
+        self.assertEqual(r.port(r.control, r.ctl.statuses, "healthy")[0], 0.0)
+        seen = r.port(r.control, r.ctl.statuses, "estimated_state").copy()
+        nq = len(seen) // 2
+        self.assertGreater(np.abs(seen[nq:]).max(), 0.01)  # the arms were moving when the statuses stopped
+        for _ in range(2):
+            command = r.port(r.control, r.ctl.gate, "command")
+            np.testing.assert_array_equal(command[:nq], seen[:nq])
+            np.testing.assert_array_equal(command[nq:], 0.0)
+            r.advance(r.t + 0.1, driver=False)
+
+    def test_without_commands_the_driver_holds(self):
+        """The controller stops: within the 50 ms timeout the driver holds its arms where they are
+        (zero velocity), and they come to rest."""
+        r = Lockstep("vp_apf", 2.0)
+        r.advance(0.6)
+        r.advance(1.2, control=False)
+        station = r.station
+        ctx = station.plant.GetMyContextFromRoot(r.driver.get_context())
+        v = station.plant.GetVelocities(ctx)
+        self.assertLess(np.abs(v).max(), 0.05)
+        desired = r.driver.get_system().GetSubsystemByName("command_input").get_output_port().Eval(
+            r.driver.get_system().GetSubsystemByName("command_input").GetMyContextFromRoot(r.driver.get_context()))
+        np.testing.assert_array_equal(desired[len(desired) // 2:], 0.0)
+
+    def test_a_status_with_nans_or_the_wrong_joint_count_is_refused(self):
+        r = Lockstep("vp_apf", 1.0)
+        r.advance(0.3)
+        for q in ([math.nan] * 6, [0.0] * 5):
+            msg = lcmt_panda_status()
+            msg.utime, msg.num_joints = 10**12 + len(q), len(q)
+            msg.joint_position, msg.joint_velocity = list(q), [0.0] * len(q)
+            msg.joint_position_desired = msg.joint_velocity_desired = msg.joint_acceleration_desired = [0.0] * len(q)
+            msg.joint_torque = msg.joint_torque_desired = msg.joint_torque_external = [0.0] * len(q)
+            r.lcm.Publish(r.sc.lcm.status_channel.format(arm="LEFT"), msg.encode())
+            r.lcm.HandleSubscriptions(0)
+            r.advance(r.t + 0.012, driver=False)  # the subscriber takes it at its next event, the input at its next update
+        counts = r.ctl.statuses.counts(r.control.get_context())
+        self.assertEqual(counts["left"]["refused"], 2)
+        self.assertTrue(np.isfinite(r.port(r.control, r.ctl.statuses, "estimated_state")).all())
+
+
+class TestTwoProcesses(unittest.TestCase):
+    @pytest.mark.slow
+    def test_driver_and_control_over_udpm_on_this_machine(self):
+        """`run_sim.py driver` and `run_sim.py control` as two processes for 3.5 s each, on the
+        default bus (udpm, ttl 0: it never leaves this machine): the controller reaches both goals
+        of `crossing` and keeps d."""
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "control.json"
+            driver = subprocess.Popen([sys.executable, str(ROOT / "run_sim.py"), "driver", "crossing", "--duration", "4.5"],
+                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            control = subprocess.run([sys.executable, str(ROOT / "run_sim.py"), "control", "crossing", "--method",
+                                      "vp_apf", "--duration", "3.5", "--json", str(out)],
+                                     cwd=ROOT, capture_output=True, text=True, timeout=120)
+            driver.wait(timeout=120)
+            self.assertEqual(control.returncode, 0, control.stderr)
+            self.assertEqual(driver.returncode, 0, driver.stderr.read() if driver.stderr else "")
+            m = json.loads(out.read_text())
+        self.assertTrue(m["reached"]["left"] and m["reached"]["right"], m)
+        self.assertGreaterEqual(m["min_distance_m"], 0.1)
+
+
+if __name__ == "__main__":
+    unittest.main()
