@@ -207,8 +207,8 @@ class VpApfPlusParams(VpApfParams):
             time exceeded that budget (`plans_over_budget`); `measured`: after its own wall time,
             rounded up to control periods (not deterministic: for studies of this machine);
             `instant`: at once, the simulated clock standing still while it plans (not a robot's
-            timing). Until it takes over the law goes on with the plan it has (at the start: none,
-            VP-APF's attraction to the goals), following the goals as they are.
+            timing). Until it takes over the law goes on with the plan it has, following the goals as
+            they are; before the first one, it holds the arms where they are (repulsion on).
         plan_budget_s: [s], the planner's time per plan in `budget` mode.
         replan_distance: [m], a goal that moves farther than this from the plan's goal is planned
             for again (a new posture may be needed); a nearer move is followed at once along the

@@ -166,6 +166,20 @@ class VpApfPlusController(VpApfController):
         return Plan(W, E, T, D, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
                     conflict, kind)
 
+    def _plans(self) -> bool:
+        """Whether this law makes plans at all (a planner, and a component that uses one)."""
+        P = self._P
+        return self._planner is not None and (P.goal_posture or P.plan or P.watchdog)
+
+    def _waiting_plan(self, q, goals) -> Plan:
+        """Before the first plan takes over: hold q (the end-effectors' target where they are, the
+        posture pulled to q), VP-APF's repulsion in charge. Starting towards the goals would mean one
+        velocity step now and a second when the plan takes over (bench, free tasks: 400× the chatter
+        of a start along the plan)."""
+        E = self._ee_positions(q)
+        return Plan(np.array([q]), E[None], np.zeros(0), np.zeros(1), E, np.asarray(goals, dtype=float), -1, False,
+                    "waiting")
+
     def _direct_plan(self, q, goals) -> Plan:
         """No posture, no path: the goals themselves (VP-APF's attraction)."""
         return Plan(np.array([q]), self._ee_positions(q)[None], np.zeros(0), np.zeros(1), np.asarray(goals, dtype=float),
@@ -181,7 +195,7 @@ class VpApfPlusController(VpApfController):
         """The goal posture and the path from q (deterministic in (seed, attempt))."""
         P, planner = self._P, self._planner
         goals = np.asarray(goals, dtype=float)
-        if planner is None or not (P.goal_posture or P.plan or P.watchdog):
+        if not self._plans():
             return self._direct_plan(q, goals)
         rng = np.random.default_rng((self._seed, attempt))
         q_goal, conflict, yielding = None, False, -1
@@ -245,7 +259,10 @@ class VpApfPlusController(VpApfController):
         mem[ARRIVAL] = math.inf
         mem[GOALS:GOALS + 6] = self._goals_now(context).ravel()  # the goals' speed starts at zero
         q = self._state_port.Eval(context)[:self._nq]
-        self._request(state, mem, q, self._goals_now(context), context.get_time(), attempt=0)
+        goals = self._goals_now(context)
+        if self._P.plan_latency != "instant" and self._plans():
+            state.get_mutable_abstract_state(self._plan_index).set_value(self._waiting_plan(q, goals))
+        self._request(state, mem, q, goals, context.get_time(), attempt=0)
 
     def _request(self, state, mem, q, goals, t, attempt, yield_leader=None) -> None:
         """Make a plan from q to `goals` and hand it over `plan_latency` later: at once (`instant`),
@@ -257,7 +274,7 @@ class VpApfPlusController(VpApfController):
         mem[PLANNING_TIME] += wall
         mem[WORST_PLAN] = max(mem[WORST_PLAN], wall)
         mem[OVER_BUDGET] += wall > P.plan_budget_s
-        if P.plan_latency == "instant":
+        if P.plan_latency == "instant" or not self._plans():  # nothing planned: nothing to wait for
             state.get_mutable_abstract_state(self._plan_index).set_value(plan)
             self._take_over(mem, plan, t, q)
             return

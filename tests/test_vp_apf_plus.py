@@ -41,7 +41,7 @@ def update(sim, q):
 
 class TestCirculation(unittest.TestCase):
     def test_senses_are_mirror_images_and_held_while_in_range(self):
-        sc = crossing(circulation=0.5, plan=False, goal_posture=False)
+        sc = crossing(circulation=0.5, plan=False, goal_posture=False, plan_latency="instant")  # no wait at the start
         sc.safety_distance = 0.2  # the start pose is then inside d + p1: pairs repel at once
         sim = build_simulation(sc)
         sim.simulator.Initialize()
@@ -253,7 +253,7 @@ class TestWatchdog(unittest.TestCase):
 
 class TestPlanLatency(unittest.TestCase):
     """A plan takes over plan_latency after it was asked for; until then the law follows the plan it
-    has (at the start: none, VP-APF's attraction to the goals)."""
+    has (at the start: it holds the arms where they are)."""
 
     def start(self, **params):
         sim = build_simulation(crossing(duration=1.0, **params))
@@ -263,15 +263,15 @@ class TestPlanLatency(unittest.TestCase):
 
     def test_budget_the_first_plan_takes_over_after_plan_budget_s(self):
         sim, law, ctx = self.start(plan_budget_s=0.05)
-        self.assertEqual(law.plan(ctx).kind, "none")
+        self.assertEqual(law.plan(ctx).kind, "waiting")
         sim.simulator.AdvanceTo(0.045)
-        self.assertEqual(law.plan(ctx).kind, "none")
-        self.assertGreater(np.abs(law_state(law, ctx)["desired_state"][:12] - sim.station.q0).max(), 1e-4)  # moving
+        self.assertEqual(law.plan(ctx).kind, "waiting")  # the arms held where they started
+        np.testing.assert_allclose(law_state(law, ctx)["desired_state"][:12], sim.station.q0, atol=1e-9)
         sim.simulator.AdvanceTo(0.0501)  # past the update at 0.05 s (Drake runs an update at the
         self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))  # end time in the next step)
         status = law_state(law, ctx)["plan_status"]
         self.assertEqual(status[TAKEN], 1.0)  # taken over in the update, installed at the next supervisory event
-        self.assertGreater(status[S], 0.0)  # from the waypoint nearest the arms, which moved meanwhile
+        self.assertLess(status[S], 1.0)  # from the waypoint nearest the arms (the first: they waited), one update on
         sim.simulator.AdvanceTo(0.11)
         self.assertEqual(law_state(law, ctx)["plan_status"][TAKEN], 0.0)
         self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))
@@ -296,7 +296,7 @@ class TestPlanLatency(unittest.TestCase):
         sim = build_simulation(crossing(duration=0.3, plan_budget_s=10.0))
         m = sim.run()
         self.assertEqual(m["plans_over_budget"], 0)
-        self.assertEqual(m["plan"], "none")  # ten seconds away: the law went on without it
+        self.assertEqual(m["plan"], "waiting")  # ten seconds away: the arms still wait for it
 
     def test_budget_runs_are_deterministic(self):
         runs = [build_simulation(crossing(duration=2.0)).run() for _ in range(2)]
