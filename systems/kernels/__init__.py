@@ -114,7 +114,7 @@ def start_background_compile() -> None:
     try:
         subprocess.Popen([sys.executable, "-m", "diagrams.compile_kernels", "--quiet"], cwd=root, env=env,
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=lambda: os.nice(10))  # behind the run it serves
     except OSError:
         return
     print(f"{NOTICE}law kernels in the background (once per checkout, about a minute): until they are "
