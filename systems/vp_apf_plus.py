@@ -257,9 +257,9 @@ class VpApfPlusController(VpApfController):
         mem[:] = 0.0
         mem[YIELDING] = mem[YIELDED] = -1.0
         mem[ARRIVAL] = math.inf
-        mem[GOALS:GOALS + 6] = self._goals_now(context).ravel()  # the goals' speed starts at zero
-        q = self._state_port.Eval(context)[:self._nq]
         goals = self._goals_now(context)
+        mem[GOALS:GOALS + 6] = goals.ravel()  # the goals' speed starts at zero
+        q = self._state_port.Eval(context)[:self._nq]
         if self._P.plan_latency != "instant" and self._plans():
             state.get_mutable_abstract_state(self._plan_index).set_value(self._waiting_plan(q, goals))
         self._request(state, mem, q, goals, context.get_time(), attempt=0)

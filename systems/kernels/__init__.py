@@ -100,6 +100,13 @@ AWAITING_COMPILE = MODE == "python" and _ASKED == "auto" and not numba.config.DI
 jit = njit(cache=True) if MODE == "compiled" else (lambda f: f)
 
 
+def _detached_and_behind() -> None:
+    """In the background compile's process, before it starts: its own process group (a Ctrl-C of the
+    run that started it does not stop it) at a lower priority than that run."""
+    os.setsid()
+    os.nice(10)
+
+
 def start_background_compile() -> None:
     """Where this process runs the kernels as Python only because they are not compiled yet: say so
     once on stderr, and start `python -m diagrams.compile_kernels` (detached, one at a time) so that
@@ -114,7 +121,7 @@ def start_background_compile() -> None:
     try:
         subprocess.Popen([sys.executable, "-m", "diagrams.compile_kernels", "--quiet"], cwd=root, env=env,
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True, preexec_fn=lambda: os.nice(10))  # behind the run it serves
+                         preexec_fn=_detached_and_behind)
     except OSError:
         return
     print(f"{NOTICE}law kernels in the background (once per checkout, about a minute): until they are "
