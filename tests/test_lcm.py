@@ -58,6 +58,7 @@ class Lockstep:
 
 
 class TestLockstep(unittest.TestCase):
+    @pytest.mark.slow
     def test_the_crossing_task_over_lcm_has_the_closed_loops_outcome(self):
         """vp_apf through the LCM split reaches both goals and keeps d, as in the closed simulation
         (the statuses one control period older than the plant's state there)."""

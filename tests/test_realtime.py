@@ -4,6 +4,8 @@ import time
 import unittest
 from unittest import mock
 
+import pytest
+
 from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
 from systems.vp_apf_plus import VpApfPlusController
@@ -17,6 +19,7 @@ def crossing(method, duration):
 
 
 class TestRealtime(unittest.TestCase):
+    @pytest.mark.slow
     def test_a_paced_run_takes_its_simulated_time_and_reports_lateness(self):
         m = build_simulation(crossing("vp_apf", 1.0)).run()
         self.assertGreaterEqual(m["wall_time_s"], 0.95)

@@ -119,6 +119,7 @@ class TestReplayInChromium(unittest.TestCase):
 
     DURATION = 2.0
 
+    @pytest.mark.slow
     def test_recorded_replay_loads_animates_and_shows_both_arms(self):
         ARTEFACTS.mkdir(parents=True, exist_ok=True)
         html, png = ARTEFACTS / "replay.html", ARTEFACTS / "replay.png"

@@ -6,6 +6,7 @@ import unittest
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from diagrams.scenario import Scenario
 from diagrams.station import make_plant
@@ -168,12 +169,14 @@ class TestStableAtTheGoal(unittest.TestCase):
             return metrics, moved
         return run(sc, then=motion)
 
+    @pytest.mark.slow
     def test_the_panda_arms_stay_at_their_goals(self):
         metrics, moved = self.last_second_motion("auto")
         self.assertEqual(metrics["pid_mode"], "inverse_dynamics")
         self.assertTrue(metrics["reached"]["left"] and metrics["reached"]["right"], metrics["goal_error_m"])
         self.assertLess(max(moved.values()), 0.001)  # [m] of end-effector motion in the last second
 
+    @pytest.mark.slow
     def test_the_apparent_inertia_pids_let_the_arm_swing_there(self):
         metrics, moved = self.last_second_motion("apparent_inertia")
         self.assertFalse(metrics["reached"]["left"])

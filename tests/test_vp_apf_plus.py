@@ -157,6 +157,7 @@ class TestWatchdog(unittest.TestCase):
         self.assertTrue((yielding >= 0).any())
         self.assertFalse(metrics["collided"])
 
+    @pytest.mark.slow
     def test_releases_after_a_yield(self):
         sc = crossing(duration=6.0, watchdog_time=0.3, yield_time=1.0)
         sc.safety_distance = 0.2  # the start (0.27 m) is then within d + p1: the arms count as close
@@ -228,6 +229,7 @@ class TestWatchdog(unittest.TestCase):
         for arm, goal in zip(sim.station.arms, moved):
             self.assertLess(np.linalg.norm(arm.ee_frame.CalcPoseInWorld(pctx).translation() - goal), sc.goal_tolerance)
 
+    @pytest.mark.slow
     def test_a_moving_goal_is_tracked_within_tolerance_without_replans(self):
         """The left goal oscillating ±5 cm in z at 0.2 Hz from t = 3 s (after both arrived): its speed
         is fed forward, the arm stays within the goal tolerance ≥ 90 % of the time (vp_apf, without
@@ -298,6 +300,7 @@ class TestPlanLatency(unittest.TestCase):
         self.assertEqual(m["plans_over_budget"], 0)
         self.assertEqual(m["plan"], "waiting")  # ten seconds away: the arms still wait for it
 
+    @pytest.mark.slow
     def test_budget_runs_are_deterministic(self):
         runs = [build_simulation(crossing(duration=2.0)).run() for _ in range(2)]
         for key in ("min_distance_m", "goal_error_m", "time_to_goal_s", "replans", "plan"):
@@ -352,6 +355,7 @@ class TestRuns(unittest.TestCase):
             sc.goal_left, sc.goal_right = [0.55, 0.02, -0.2], [0.55, -0.02, -0.2]
             self.assertEqual(build_simulation(sc).run()["yielded"], follower)
 
+    @pytest.mark.slow
     def test_same_seed_same_run(self):
         a = build_simulation(crossing(duration=2.0)).run()
         b = build_simulation(crossing(duration=2.0)).run()
