@@ -133,6 +133,7 @@ class VpApfPlusController(VpApfController):
         direct = self._direct_plan(self._q0, self._goals)
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(direct))  # the plan followed
         self._pending_index = self.DeclareAbstractState(AbstractValue.Make(direct))  # the one being made
+        self._taken_at, self._arrival_at = self._memory.start + TAKEN, self._memory.start + ARRIVAL  # in x
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=SUPERVISE_PERIOD, offset_sec=SUPERVISE_PERIOD,
                                                     update=self._supervise)
@@ -339,12 +340,17 @@ class VpApfPlusController(VpApfController):
         """The law's inputs after the estimated state: the table of the plan it follows
         (`Plan.table`) and the goals. A pending plan whose arrival has come takes over here, in the
         update's next state x (the next supervisory event installs it as the plan)."""
-        mem = x[self._memory]
-        if mem[TAKEN] == 0.0 and self._arrived(mem, context.get_time()):
-            self._take_over(mem, context.get_abstract_state(self._pending_index).get_value(), context.get_time(),
-                            self._state_port.Eval(context)[:self._nq])
-            mem[TAKEN] = 1.0
-        return (self._followed(context, mem[TAKEN] > 0.0).table, self._goals_now(context))
+        taken, arrival = self._taken_at, self._arrival_at
+        followed = self._plan_index
+        if x[taken] > 0.0:
+            followed = self._pending_index
+        elif x[arrival] < math.inf and self._arrived(x[self._memory], context.get_time()):
+            self._take_over(x[self._memory], context.get_abstract_state(self._pending_index).get_value(),
+                            context.get_time(), self._state_port.Eval(context)[:self._nq])
+            x[taken] = 1.0
+            followed = self._pending_index
+        return (context.get_abstract_state(followed).get_value().table,
+                self._goals if self._goal_port is None else self._goal_port.Eval(context).reshape(2, 3))
 
     def _followed(self, context, taken: bool) -> Plan:
         return context.get_abstract_state(self._pending_index if taken else self._plan_index).get_value()
