@@ -97,7 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                        help="the methods run on every task (default: all of them)")
     bench.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     bench.add_argument("--set", action="append", metavar="BLOCK.FIELD=VALUE", default=[],
-                       help="a law parameter for every run, e.g. vp_apf_plus.plan=false (repeatable)")
+                       help="a law parameter for every run, e.g. vp_apf_plus.plan=false, or one of the "
+                            "scenario's command_filter, state_delay_s, state_prediction, e.g. "
+                            "command_filter=ruckig (repeatable)")
     bench.add_argument("--json", type=Path, help="write the summary and every run's record here")
     bench.add_argument("--plots", type=Path, help="write the benchmark's box plots (and the grid's) into this folder")
     bench.add_argument("--grid", action="append", metavar="BLOCK.FIELD=V1,V2,...", default=[],
@@ -191,6 +193,11 @@ def summary(m: dict, json_path: Path | None = None) -> str:
     if m.get("realtime_rate"):
         lines.append(("real time", f"{m['missed_control_periods']} control periods started late "
                                    f"(worst {m['worst_lateness_s'] * 1e3:.1f} ms) at real-time rate {m['realtime_rate']:g}"))
+    broken = {k: n for k, n in (m.get("command_limit_violations") or {}).items() if n}
+    if m.get("command_filter", "none") != "none" or broken:
+        lines.append(("commands", (", ".join(f"{n} samples past the {k} limit" for k, n in broken.items()) or
+                                   "within every joint limit")
+                      + (f" ({m['command_filter']} filter)" if m.get("command_filter", "none") != "none" else "")))
     note = pid_note(m)
     if note:
         lines.append(("joint PIDs", note))

@@ -28,7 +28,7 @@ import numpy as np
 
 import yaml
 
-from diagrams.scenario import Scenario, overlay
+from diagrams.scenario import Scenario, ScenarioError, overlay, validate
 from systems.quintic import quintic_blend
 
 FAMILIES = ("free", "crossing", "conflicting")
@@ -263,6 +263,7 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "path_length_m": round(path, 6), "chatter": round(chatter, 3),
             "ldlj": round(min(ldlj), 4) if ldlj else None,  # the rougher arm's
             "qp_failure_steps": metrics["qp_failure_steps"], "controller_step_us": metrics["controller_step_us"],
+            "command_limit_violations": metrics["command_limit_violations"],
             "planning_time_s": metrics.get("planning_time_s"),
             "plans_over_budget": metrics.get("plans_over_budget"), "longest_plan_s": metrics.get("longest_plan_s"),
             "backend": metrics.get("backend"),
@@ -276,19 +277,39 @@ _SAMPLERS = {}
 PARAMETER_BLOCKS = ("vp_apf", "vp_apf_plus", "t_apf", "diffik_qp")
 
 
+SCENARIO_SETTINGS = ("command_filter", "state_delay_s", "state_prediction")  # set for every run as FIELD=VALUE
+
+
+def setting_key(block: str, name: str) -> str:
+    """BLOCK.FIELD, or FIELD for a scenario's own setting (block "")."""
+    return f"{block}.{name}" if block else name
+
+
 def parse_settings(items) -> tuple:
-    """`BLOCK.FIELD=VALUE` strings (e.g. `vp_apf_plus.plan=false`) as ((block, field, value), ...), each
-    value read as the YAML `BLOCK: {FIELD: VALUE}` over the defaults (`scenario.overlay`, the
-    scenario files' own parser) and validated; raises ValueError naming a block, field or value that
-    does not exist."""
+    """`BLOCK.FIELD=VALUE` strings (e.g. `vp_apf_plus.plan=false`), or `FIELD=VALUE` for one of
+    SCENARIO_SETTINGS (e.g. `command_filter=ruckig`), as ((block, field, value), ...) (block "" for
+    the latter), each value read as the YAML `BLOCK: {FIELD: VALUE}` (`FIELD: VALUE`) over the
+    defaults (`scenario.overlay`, the scenario files' own parser) and validated; raises ValueError
+    naming a block, field or value that does not exist."""
     import dataclasses
     out = []
     for item in items or ():
         key, sep, text = item.partition("=")
         block, dot, name = key.partition(".")
+        if sep and not dot and key in SCENARIO_SETTINGS:
+            if any(setting_key(b, f) == key for b, f, _ in out):
+                raise ValueError(f"--set {item!r}: {key} is already set")
+            try:
+                scenario = overlay(Scenario(), f"{key}: {text}\n")
+                validate(scenario)
+            except (ValueError, ScenarioError) as e:
+                raise ValueError(f"--set {item!r}: {e}") from None
+            out.append(("", key, getattr(scenario, key)))
+            continue
         if not sep or not dot:
-            raise ValueError(f"--set {item!r}: expected BLOCK.FIELD=VALUE")
-        if any(f"{b}.{f}" == key for b, f, _ in out):
+            raise ValueError(f"--set {item!r}: expected BLOCK.FIELD=VALUE (or FIELD=VALUE for one of "
+                             f"{', '.join(SCENARIO_SETTINGS)})")
+        if any(setting_key(b, f) == key for b, f, _ in out):
             raise ValueError(f"--set {item!r}: {key} is already set")
         if block not in PARAMETER_BLOCKS:
             raise ValueError(f"--set {item!r}: no parameter block {block!r} (one of {', '.join(PARAMETER_BLOCKS)})")
@@ -307,7 +328,10 @@ def apply_settings(scenario: Scenario, settings) -> Scenario:
     """`scenario` with the parsed `settings` on top, as a YAML overlay (`scenario.overlay`)."""
     blocks = {}
     for block, name, value in settings:
-        blocks.setdefault(block, {})[name] = value
+        if block:
+            blocks.setdefault(block, {})[name] = value
+        else:
+            blocks[name] = value
     return overlay(scenario, yaml.safe_dump(blocks)) if blocks else scenario
 
 
@@ -395,6 +419,8 @@ def summarize(records: list[dict], methods) -> dict:
                 "chatter": _dist(r["chatter"] for r in rs),
                 "ldlj": _dist(r.get("ldlj") for r in rs),
                 "qp_failure_steps": (sum(r["qp_failure_steps"] for r in rs) if m == "diffik_qp" else None),
+                # runs whose commanded trajectory passed a joint limit (position, velocity, acceleration, jerk)
+                "limit_violation_rate": sum(any((r.get("command_limit_violations") or {}).values()) for r in rs) / n,
                 "controller_step_us": ({"median": round(float(np.median([s["median"] for s in steps])), 2),
                                         "p99": round(float(np.median([s["p99"] for s in steps])), 2),
                                         "max": round(float(max(s.get("max", s["p99"]) for s in steps)), 2)}
@@ -410,7 +436,7 @@ def parse_grid(items, settings=()) -> tuple:
     """`BLOCK.FIELD=V1,V2,...` strings as ((block, field, (v1, v2, ...)), ...), each value parsed and
     checked as `parse_settings` does; raises ValueError naming a parameter or value that does not exist,
     or one that is also fixed by `settings` (--set)."""
-    out, seen = [], {f"{b}.{f}" for b, f, _ in settings}
+    out, seen = [], {setting_key(b, f) for b, f, _ in settings}
     for item in items or ():
         key, sep, text = item.partition("=")
         values = [v.strip() for v in text.split(",")]
@@ -655,13 +681,14 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
         rs = [dict(r, combo=c) for k in sorted(results) if k[0] == c for r in results[k]]
         records += rs
         swept = combo[len(settings):]
-        blocks.append({"values": {f"{b}.{f}": v for b, f, v in swept},
-                       "settings": [f"{b}.{f}={v}" for b, f, v in combo], "methods": summarize(rs, methods)})
+        blocks.append({"values": {setting_key(b, f): v for b, f, v in swept},
+                       "settings": [f"{setting_key(b, f)}={v}" for b, f, v in combo], "methods": summarize(rs, methods)})
     return {**out, "grid": {"parameters": header["bench"]["grid"], "combinations": blocks}, "tasks": records}
 
 
 _COLUMNS = ["method", "family", "n", "errors", "collision", "violation", "reach", "one reached", "settled", "deadlock",
-            "min dist [m] p5/med", "time to goal [s] med", "path [m] med", "chatter med", "LDLJ med", "QP fails", "step µs med/p99/max"]
+            "min dist [m] p5/med", "time to goal [s] med", "path [m] med", "chatter med", "LDLJ med", "past limits", "QP fails",
+            "step µs med/p99/max"]
 
 
 def _rows(methods: dict) -> list[str]:
@@ -677,6 +704,7 @@ def _rows(methods: dict) -> list[str]:
                 f"{md['p5']:.3f}/{md['median']:.3f}" if md else "-", f"{tg['median']:.2f}" if tg else "-",
                 f"{pl['median']:.2f}" if pl else "-", f"{ch['median']:.3g}" if ch else "-",
                 f"{s['ldlj']['median']:.1f}" if s.get("ldlj") else "-",
+                f"{s['limit_violation_rate']:.2f}" if "limit_violation_rate" in s else "-",
                 "-" if s["qp_failure_steps"] is None else str(s["qp_failure_steps"]),
                 f"{st['median']:.0f}/{st['p99']:.0f}/{st.get('max', st['p99']):.0f}" if st else "-"]) + " |")
     return lines

@@ -46,8 +46,39 @@ def add_controller(builder, station: DualArmStation, scenario: Scenario, goal_q=
         builder.Connect(station.query_output, law.GetInputPort("query_object"))
     outputs = controller_outputs(builder, law)
     log_controller_outputs(builder, station, outputs, scenario.control_period)
-    builder.Connect(outputs["desired_state"], station.desired_state_input)
+    builder.Connect(filtered(builder, station, scenario, outputs["desired_state"]), station.desired_state_input)
     return law
+
+
+def command_limits(plant, arms, scenario: Scenario):
+    """The joints' limits a command must respect (`systems.command_filter.joint_limits`): the plant's,
+    and each arm's jerk limits where the scenario's robot file publishes them."""
+    from models.robot import dual_arm_spec, is_robot_file, load_robot
+    from systems.command_filter import joint_limits
+    jerk = {}
+    if is_robot_file(scenario.robot):
+        spec = dual_arm_spec(load_robot(scenario.robot))
+        for arm in arms:
+            limits = spec.arm_of(arm.name).jerk_limits
+            if limits:
+                jerk.update(zip(arm.q_indices.tolist(), limits))
+    try:
+        return joint_limits(plant, jerk)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+
+
+def filtered(builder, station, scenario: Scenario, desired):
+    """`desired` (an output port of [q; v]), or with `command_filter: ruckig` the same command kept
+    within the joints' limits (`systems.command_filter.JerkLimitedCommand`)."""
+    if scenario.command_filter == "none":
+        return desired
+    from systems.command_filter import JerkLimitedCommand
+    limits = command_limits(station.plant, station.arms, scenario)
+    f = builder.AddNamedSystem("command_filter", JerkLimitedCommand(
+        limits, station.q0, scenario.control_period, offset=scenario.plant_config.time_step))
+    builder.Connect(desired, f.get_input_port())
+    return f.get_output_port()
 
 
 def estimated_state(builder, station: DualArmStation, scenario: Scenario):

@@ -97,5 +97,6 @@ def add_diffik_qp(builder, station: DualArmStation, scenario: Scenario, state=No
         spread = builder.AddNamedSystem("diffik_qp_active_joints", MatrixGain(selection(np.flatnonzero(active), nv).T))
         builder.Connect(dik.get_output_port_commanded_velocity(), spread.get_input_port())
         builder.Connect(spread.get_output_port(), glue.get_input_port())
-    builder.Connect(glue.GetOutputPort("desired_state"), station.desired_state_input)
+    from diagrams.controllers import filtered
+    builder.Connect(filtered(builder, station, scenario, glue.GetOutputPort("desired_state")), station.desired_state_input)
     return glue

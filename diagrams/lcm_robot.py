@@ -266,7 +266,7 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
     """The controller: statuses in, the scenario's law on them, commands out. A model of the robot
     (a MultibodyPlant that is never simulated, with its SceneGraph posed from the received state)
     gives the law its kinematics and SceneGraph's distances."""
-    from diagrams.controllers import _make_law, controller_outputs
+    from diagrams.controllers import _make_law, controller_outputs, filtered
     from systems.clearance_monitor import ArmClearanceMonitor
     P = scenario.lcm
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
@@ -293,12 +293,13 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
     builder.Connect(controller_outputs(builder, law)["desired_state"], gate.GetInputPort("desired_state"))
     builder.Connect(statuses.GetOutputPort("estimated_state"), gate.GetInputPort("estimated_state"))
     builder.Connect(statuses.GetOutputPort("healthy"), gate.GetInputPort("healthy"))
+    command = filtered(builder, model, scenario, gate.get_output_port())  # a hold within the limits too
     for arm in arms:
         n = len(arm.q_indices)
         sender = builder.AddNamedSystem(f"command_sender_{arm.name}", PandaCommandSender(n, POSITION_AND_VELOCITY))
         for port, rows in (("position", arm.q_indices), ("velocity", nq + np.asarray(arm.v_indices))):
             pick = builder.AddSystem(MatrixGain(selection(rows, nq + nv)))
-            builder.Connect(gate.get_output_port(), pick.get_input_port())
+            builder.Connect(command, pick.get_input_port())
             builder.Connect(pick.get_output_port(), sender.GetInputPort(port))
         pub = builder.AddNamedSystem(f"command_publisher_{arm.name}", LcmPublisherSystem.Make(
             channel(P.command_channel, arm.name), lcmt_panda_command, lcm, publish_period=scenario.control_period,

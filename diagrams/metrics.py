@@ -83,6 +83,17 @@ def pid_stability(sim, t: np.ndarray, q_samples: np.ndarray) -> dict:
             "pid_unstable": any(v is not None for v in unstable_from.values())}
 
 
+def command_limit_violations(sim) -> dict:
+    """Samples × joints of the commanded trajectory (the station's desired state, every control
+    period) outside each joint limit: position, velocity, acceleration, jerk
+    (`systems.command_filter.limit_violations`; a limit the robot does not publish is not counted)."""
+    from diagrams.controllers import command_limits
+    from systems.command_filter import limit_violations
+    station, sc = sim.station, sim.scenario
+    limits = command_limits(station.plant, station.arms, sc)
+    return limit_violations(sim.logs()["desired"].data(), limits, sc.control_period)
+
+
 def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     """The `--json` record of a run (keys documented in the README)."""
     sc, station = sim.scenario, sim.station
@@ -150,6 +161,8 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "kernels": _kernels(sim.controller),
         **_law_summary(sim),
         **_realtime(sim),
+        "command_filter": sc.command_filter,
+        "command_limit_violations": command_limit_violations(sim),
         "max_joint_speed_rad_s": _round(np.abs(x[nq:]).max()),
         "max_joint_torque_nm": _round(np.abs(tau).max()),
         **pid_stability(sim, t, x[:nq]),

@@ -134,6 +134,9 @@ class Scenario:
         state_prediction: the controller sees the delayed state predicted forward by state_delay_s
             (q + state_delay_s · v, a MatrixGain); false: the delayed state itself.
         pushes: external forces on the end-effectors during the run (`Push`).
+        command_filter: none, or ruckig: every command kept within each joint's position, velocity,
+            acceleration and jerk limits (the robot's, where published) before it leaves the
+            controller (`systems/command_filter.py`).
         lcm: the LCM bus and channels of `run_sim.py driver` and `control` (`LcmConfig`).
         quintic_move_time: [s], duration of the quintic baseline's move (Figures 6–7).
         pid: joint PID gains.
@@ -169,6 +172,7 @@ class Scenario:
     state_delay_s: float = 0.0
     state_prediction: bool = True
     pushes: list[Push] = field(default_factory=list)
+    command_filter: str = "none"
     lcm: LcmConfig = field(default_factory=LcmConfig)
     quintic_move_time: float = 5.0
     pid: PidParams = field(default_factory=PidParams)
@@ -414,6 +418,8 @@ def validate(s: Scenario) -> None:
     for name in ("status_channel", "command_channel"):
         if "{arm}" not in getattr(s.lcm, name):
             raise ScenarioError(f"lcm.{name} {getattr(s.lcm, name)!r} needs {{arm}} (LEFT or RIGHT) in it")
+    if s.command_filter not in ("none", "ruckig"):
+        raise ScenarioError(f"command_filter must be none or ruckig, got {s.command_filter!r}")
     for i, push in enumerate(s.pushes):
         if push.arm not in ("left", "right"):
             raise ScenarioError(f"pushes[{i}].arm must be left or right, got {push.arm!r}")

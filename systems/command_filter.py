@@ -1,0 +1,164 @@
+"""Commands a robot accepts: each joint's commanded position, velocity, acceleration and jerk kept
+within the robot's limits before the command leaves the controller (`command_filter: ruckig`).
+
+The filter is Ruckig's online trajectory generation (`ruckig` on PyPI, Berscheid and Kröger, RSS
+2021): every control period it moves the commanded state, from where it is (position, velocity,
+acceleration), time-optimally towards the law's desired state within the limits, the joints in
+phase (`Synchronization.Phase`: the command moves along the law's direction in joint space; each
+joint on its own where Ruckig cannot phase them), and commands where that trajectory is one period
+later. Its accelerations are continuous and change by at most the jerk limit: what Franka's driver
+asks of the commands it accepts. A limit that the robot does not publish (`inf`) is not imposed: on the
+paper arm (no acceleration or jerk published) only positions and velocities are limited.
+
+Ruckig's own position limits are not enforced in the version on PyPI, so positions are limited
+here: the target is clipped to the joint's range, and where the trajectory (or, past its end, the
+joint going on at its final speed for a period and then braking) would pass a limit, the target is
+moved short of it by as much and the joint aims to stop there (`next_command`). `limit_violations`
+counts what a commanded trajectory does, so that every run shows whether that suffices."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
+
+FILTERS = ("none", "ruckig")
+POSITION_TOLERANCE = 1e-9  # [rad] past a limit that is not worth another try
+POSITION_TRIES = 8  # Ruckig calls per command at most, each aiming shorter where the last passed a limit
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per joint of the plant (its q order; one velocity per position): [rad], [rad/s], [rad/s²],
+    [rad/s³]; inf where not published."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+
+def joint_limits(plant, jerk: dict | None = None) -> JointLimits:
+    """The plant's joint limits (position, velocity, and acceleration where the model gives
+    `drake:acceleration`), and `jerk` {q index: limit} (a robot file's, `models.robot`); every joint
+    one-DOF (nq = nv)."""
+    nq = plant.num_positions()
+    if nq != plant.num_velocities():
+        raise ValueError("command_filter needs one velocity per position (revolute or prismatic joints only)")
+    v = plant.GetVelocityUpperLimits()
+    a = plant.GetAccelerationUpperLimits()
+    j = np.full(nq, np.inf)
+    for i, limit in (jerk or {}).items():
+        j[i] = limit
+    return JointLimits(lower=plant.GetPositionLowerLimits(), upper=plant.GetPositionUpperLimits(),
+                       velocity=np.asarray(v, float), acceleration=np.asarray(a, float), jerk=j)
+
+
+class JerkLimitedCommand(LeafSystem):
+    """The law's desired state → a command within the joints' limits (Ruckig's next step towards it).
+
+    .. pydrake_system::
+
+        name: JerkLimitedCommand
+        input_ports:
+        - desired_state
+        output_ports:
+        - commanded_state
+
+    desired_state, commanded_state: [q; v] of the plant (n positions, n velocities). Every `period`,
+    `offset` after the law's update (the plant's step: the command then reaches the plant one plant
+    step later than unfiltered, and the filter runs once per period), the command moves to where the
+    trajectory from the last command towards the law's desired state is one period on. State: the
+    command's position, velocity and acceleration; it starts at rest at q0."""
+
+    def __init__(self, limits: JointLimits, q0, period: float, offset: float):
+        super().__init__()
+        self._limits, self._dt = limits, float(period)
+        n = len(q0)
+        self._n = n
+        # A joint moving at speed s at the end of a trajectory goes on at s until the next command, a
+        # period later, and then needs as far again to stop (the deceleration ramped up at the jerk
+        # limit, held at its limit, ramped down: an upper bound): ahead = s·(dt + a/2j) + s²/2a.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            finite_a = np.isfinite(limits.acceleration)
+            self._ahead_1 = self._dt + np.where(finite_a & np.isfinite(limits.jerk),
+                                                limits.acceleration / (2.0 * limits.jerk), 0.0)
+            self._ahead_2 = np.where(finite_a, 1.0 / (2.0 * limits.acceleration), 0.0)
+        self._desired = self.DeclareVectorInputPort("desired_state", 2 * n)
+        self._x = self.DeclareDiscreteState(BasicVector(np.concatenate([np.asarray(q0, float), np.zeros(2 * n)])))
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=offset, update=self._update)
+        self.DeclareVectorOutputPort("commanded_state", 2 * n, self._output, prerequisites_of_calc={self.xd_ticket()})
+
+    def next_command(self, pva: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """[p; v; a] one period on from the command `pva` ([p; v; a]) towards `desired` ([q; v])."""
+        n, L = self._n, self._limits
+        inp = InputParameter(n)
+        inp.synchronization = Synchronization.Phase
+        inp.current_position, inp.current_velocity, inp.current_acceleration = pva[:n], pva[n:2 * n], pva[2 * n:]
+        target = np.clip(desired[:n], L.lower, L.upper)
+        speed = np.clip(desired[n:], -L.velocity, L.velocity)
+        speed[((target >= L.upper) & (speed > 0.0)) | ((target <= L.lower) & (speed < 0.0))] = 0.0  # stop at a limit
+        inp.target_acceleration = np.zeros(n)
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = L.velocity, L.acceleration, L.jerk
+        generator, trajectory = Ruckig(n), Trajectory(n)  # made per command: no state outside the context
+        for _ in range(POSITION_TRIES):
+            inp.target_position, inp.target_velocity = target, speed
+            try:
+                result = generator.calculate(inp, trajectory)
+            except RuckigError:  # Ruckig's phase synchronisation fails on some near-zero motions
+                inp.synchronization = Synchronization.No
+                result = generator.calculate(inp, trajectory)
+            if result not in (Result.Working, Result.Finished):
+                raise RuntimeError(f"command_filter: Ruckig found no trajectory within the limits ({result.name}) "
+                                   f"from the command {np.round(pva, 4).tolist()}")
+            s = np.abs(speed)
+            ahead = target + np.sign(speed) * (s * self._ahead_1 + s * s * self._ahead_2)
+            extrema = trajectory.position_extrema
+            high = np.maximum(np.array([e.max for e in extrema]), ahead)
+            low = np.minimum(np.array([e.min for e in extrema]), ahead)
+            over = np.maximum(high - L.upper, 0.0) - np.maximum(L.lower - low, 0.0)
+            over[np.abs(over) < POSITION_TOLERANCE] = 0.0
+            if not over.any():
+                break
+            # The command would pass a position limit on its way (braking from its speed): aim short of
+            # the target by as much, stopping there; the next try overshoots less.
+            passing = over != 0.0
+            target, speed = np.where(passing, target - over, target), np.where(passing, 0.0, speed)
+        p, v, a = trajectory.at_time(self._dt)
+        return np.array(p + v + a)
+
+    def _output(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._x).get_value()[:2 * self._n])
+
+    def _update(self, context, discrete_state):
+        pva = context.get_discrete_state(self._x).get_value()
+        discrete_state.set_value(self._x, self.next_command(pva, self._desired.Eval(context)))
+
+
+def limit_violations(desired: np.ndarray, limits: JointLimits, period: float, rows=None) -> dict:
+    """How many samples of a commanded trajectory (`desired`: [q; v] × samples every `period`)
+    break each limit, summed over the joints `rows` (all: None): position; velocity (the commanded
+    velocity, and the commanded position's change per period); acceleration and jerk (the first and
+    second change per period of the commanded velocity, and the second and third of the commanded
+    position: a jump in position is a jump in velocity, acceleration and jerk). A finite difference
+    of a trajectory within a limit is within it too (it is an average of the derivative), so a
+    trajectory that keeps its limits between the samples counts 0. A value counts where it exceeds
+    its limit by more than 1e-6 of it (and 1e-9)."""
+    n = len(limits.lower)
+    rows = np.arange(n) if rows is None else np.asarray(rows)
+    q, v = desired[:n][rows], desired[n:][rows]
+
+    def past(limit, *derivatives):  # samples where any of the derivatives (trimmed alike) is past the limit
+        k = min(x.shape[1] for x in derivatives)
+        bound = limit[rows][:, None] * (1 + 1e-6) + 1e-9
+        return int(np.logical_or.reduce([np.abs(x[:, x.shape[1] - k:]) > bound for x in derivatives]).sum())
+
+    lo, hi = limits.lower[rows][:, None], limits.upper[rows][:, None]
+    slack = 1e-6 * np.maximum(1.0, np.abs(np.r_[lo, hi]).max()) + 1e-9
+    return {"position": int(((q < lo - slack) | (q > hi + slack)).sum()),
+            "velocity": past(limits.velocity, v, np.diff(q, axis=1) / period),
+            "acceleration": past(limits.acceleration, np.diff(v, axis=1) / period, np.diff(q, 2, axis=1) / period**2),
+            "jerk": past(limits.jerk, np.diff(v, 2, axis=1) / period**2, np.diff(q, 3, axis=1) / period**3)}
