@@ -128,7 +128,7 @@ def _parser() -> argparse.ArgumentParser:
         lcm.add_argument("--lcm-url", help="the LCM bus (default: the scenario's lcm.url)")
         if role == "control":
             lcm.add_argument("--method", help="t_apf, vp_apf or vp_apf_plus (default: the scenario's)")
-            lcm.add_argument("--json", type=Path, help="write the metrics to this file")
+        lcm.add_argument("--json", type=Path, help="write the metrics to this file")
 
     sub.add_parser("list", help="list the built-in scenarios and methods", description="List the scenarios and methods.")
     return p
@@ -452,8 +452,7 @@ def run_lcm_cli(args, role: str) -> int:
     validate(sc)
     if role == "control" and sc.method not in ("t_apf", "vp_apf", "vp_apf_plus"):
         raise ScenarioError(f"control runs the potential-field laws (t_apf, vp_apf, vp_apf_plus), not {sc.method}")
-    if role == "control":
-        _writable(args.json, "--json")
+    _writable(args.json, "--json")
     from pydrake.lcm import DrakeLcm
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -469,8 +468,13 @@ def run_lcm_cli(args, role: str) -> int:
     part = lcm_robot.build_driver(builder, sc, lcm) if role == "driver" else lcm_robot.build_control(builder, sc, lcm)
     monitor = builder.AddNamedSystem("realtime_monitor", RealtimeMonitor(sc.control_period))
     simulator = Simulator(builder.Build())
+    arms = [a.name for a in part.arms]
+    heard = sc.lcm.command_channel if role == "driver" else sc.lcm.status_channel
+    meter = lcm_robot.MessageMeter(lcm, [lcm_robot.channel(heard, a) for a in arms])
     if role == "driver":
         part.plant.SetPositions(part.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), part.q0)
+    else:
+        meter.watch_publishes(simulator, part.statuses, meter.arrivals, sc.control_period)
     simulator.set_target_realtime_rate(1.0)
     stopped = False
     try:
@@ -479,11 +483,20 @@ def run_lcm_cli(args, role: str) -> int:
         stopped = True
     root = simulator.get_context()
     lateness = monitor.summary(root)
+    lost = dict(zip(arms, meter.lost(sc.control_period if role == "driver" else sc.lcm.status_period).values()))
     if role == "driver":
+        m = {"role": "driver", "sim_time_s": round(root.get_time(), 6), "stopped": stopped,
+             "commands": {a: {"received": len(meter.arrivals[lcm_robot.channel(heard, a)]), "lost": lost[a],
+                              **part.command_input.counts(root)[a]} for a in arms}, **lateness}
         print(f"driver: {root.get_time():.2f} s at real-time rate 1, {lateness['missed_control_periods']} control "
-              f"periods late (worst {lateness['worst_lateness_s'] * 1e3:.1f} ms)" + (", stopped by Ctrl-C" if stopped else ""))
+              f"periods late (worst {lateness['worst_lateness_s'] * 1e3:.1f} ms); commands "
+              + ", ".join(f"{a}: {c['received']} received, {c['lost']} lost, {c['refused']} refused"
+                          for a, c in m["commands"].items()) + (", stopped by Ctrl-C" if stopped else ""))
+        if args.json:
+            _write_json(args.json, m)
         return 130 if stopped else 0
-    m = {**lcm_robot.control_metrics(part, root, sc), **lateness}
+    m = {**lcm_robot.control_metrics(part, root, sc), **lateness, "stopped": stopped,
+         "latency_ms": meter.latency_ms(), "statuses_lost": lost}
     d = m["min_distance_m"]
     print(f"control: {sc.method} on {sc.description or 'custom'} over LCM, {m['sim_time_s']:.2f} s"
           + (", stopped by Ctrl-C" if stopped else ""))
@@ -496,7 +509,11 @@ def run_lcm_cli(args, role: str) -> int:
             print(f"{name + ' arm':14s}not reached: {m['goal_error_m'][name]:.3f} m from its goal")
     print(f"statuses      " + ", ".join(f"{n}: {c['received']} received, {c['stale']} stale, {c['refused']} refused"
                                        for n, c in m["statuses"].items())
-          + f"; held {m['held_s']:.2f} s; {m['missed_control_periods']} control periods late")
+          + f", {sum(lost.values())} lost; held {m['held_s']:.2f} s; {m['missed_control_periods']} control periods late")
+    lat = m["latency_ms"]
+    if lat:
+        print(f"latency       status to command {lat['median']:.2f} ms median, {lat['p99']:.2f} ms p99, "
+              f"{lat['max']:.2f} ms max")
     if args.json:
         _write_json(args.json, m)
     return 130 if stopped else 0

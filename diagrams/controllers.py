@@ -68,15 +68,17 @@ def command_limits(plant, arms, scenario: Scenario):
         raise ScenarioError(str(e)) from None
 
 
-def filtered(builder, station, scenario: Scenario, desired):
+def filtered(builder, station, scenario: Scenario, desired, offset: float | None = None):
     """`desired` (an output port of [q; v]), or with `command_filter: ruckig` the same command kept
-    within the joints' limits (`systems.command_filter.JerkLimitedCommand`)."""
+    within the joints' limits (`systems.command_filter.JerkLimitedCommand`), updated `offset` after
+    the law (default: the plant's step)."""
     if scenario.command_filter == "none":
         return desired
     from systems.command_filter import JerkLimitedCommand
     limits = command_limits(station.plant, station.arms, scenario)
     f = builder.AddNamedSystem("command_filter", JerkLimitedCommand(
-        limits, station.q0, scenario.control_period, offset=scenario.plant_config.time_step))
+        limits, station.q0, scenario.control_period,
+        offset=scenario.plant_config.time_step if offset is None else offset))
     builder.Connect(desired, f.get_input_port())
     return f.get_output_port()
 

@@ -18,7 +18,9 @@ stderr. Nothing of a refused message reaches the law or the PIDs."""
 from __future__ import annotations
 
 import math
+import struct
 import sys
+import time
 
 import numpy as np
 from drake import lcmt_panda_command, lcmt_panda_status
@@ -35,6 +37,9 @@ from diagrams.scenario import Scenario
 from diagrams.station import DualArmStation, add_dual_arm_station, initial_positions, load_dual_arm, selection
 
 POSITION_AND_VELOCITY = PandaControlMode.kPosition | PandaControlMode.kVelocity
+STATUS_LEAD = 5e-5  # [s] the statuses are last read this long before each law update
+PUBLISH_DELAY = 1e-4  # [s] each command is published this long after the law's update (a publish event at
+# the update's own time would be handled before it, carrying the previous period's command)
 
 
 def channel(pattern: str, arm: str) -> str:
@@ -80,6 +85,12 @@ class CommandInput(LeafSystem):
     def _output(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._x).get_value()[:2 * self._nq])
 
+    def counts(self, context) -> dict:
+        """Per arm: commands refused, and whether it holds now (no valid command for the timeout)."""
+        x = self.GetMyContextFromRoot(context).get_discrete_state(self._x).get_value()
+        return {a.name: {"refused": int(x[2 * self._nq + 4 * k + 3]), "holding": bool(x[2 * self._nq + 4 * k + 2])}
+                for k, a in enumerate(self._arms)}
+
     def _update(self, context, discrete_state):
         x = discrete_state.get_mutable_value(self._x)
         nq, t = self._nq, context.get_time()
@@ -119,14 +130,14 @@ class StatusInput(LeafSystem):
         - estimated_state
         - healthy
 
-    Every `period`: a new message (utime changed) that is valid (n positions and velocities, finite)
-    updates its arm; a refused one is counted and ignored; an update that finds no new message is
-    stale (the driver publishes faster than the controller reads, so each update should find one).
+    Every `period` (at `offset`): a new message (utime changed) that is valid (n positions and
+    velocities, finite) updates its arm; a refused one is counted and ignored; an update that finds
+    no new message is stale (it reads at the driver's rate: a late or lost status).
     `healthy` is 1 while every arm has had a valid status within `timeout`. State: the estimated
     state, healthy, then per arm [last utime, time of the last valid status, received, stale,
     refused]."""
 
-    def __init__(self, arms, q0, period: float, timeout: float):
+    def __init__(self, arms, q0, period: float, timeout: float, offset: float = 0.0):
         super().__init__()
         self._arms, self._timeout = tuple(arms), float(timeout)
         nq = len(q0)
@@ -136,7 +147,7 @@ class StatusInput(LeafSystem):
         x0 = np.r_[np.asarray(q0, dtype=float), np.zeros(nq), 0.0, np.tile([-1.0, -math.inf, 0.0, 0.0, 0.0],
                                                                             len(self._arms))]
         self._x = self.DeclareDiscreteState(BasicVector(x0))
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=0.0, update=self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=offset, update=self._update)
         self.DeclareVectorOutputPort("estimated_state", 2 * nq, self._estimated)
         self.DeclareVectorOutputPort("healthy", 1, self._healthy)
 
@@ -168,6 +179,11 @@ class StatusInput(LeafSystem):
         if x[2 * nq] > 0.0 and not ok:
             _say(f"control: no valid status for {self._timeout * 1e3:.0f} ms; commanding the arms to hold")
         x[2 * nq] = 1.0 if ok else 0.0
+
+    def last_utimes(self, context) -> list:
+        """Per arm, the utime of the newest status taken in (-1 before any)."""
+        x = self.GetMyContextFromRoot(context).get_discrete_state(self._x).get_value()
+        return [int(x[2 * self._nq + 1 + 5 * k]) for k in range(len(self._arms))]
 
     def counts(self, context) -> dict:
         """Per arm: valid statuses received, updates that found none new (stale) and refused ones."""
@@ -222,7 +238,8 @@ def _say(line: str) -> None:
 
 
 def build_driver(builder: DiagramBuilder, scenario: Scenario, lcm) -> DualArmStation:
-    """The robot: the station, publishing each arm's status and following the commands it receives."""
+    """The robot: the station, publishing each arm's status and following the commands it receives
+    (its `command_input`, the CommandInput)."""
     station = add_dual_arm_station(builder, scenario)
     P = scenario.lcm
     nq, nv = station.plant.num_positions(), station.plant.num_velocities()
@@ -251,6 +268,7 @@ def build_driver(builder: DiagramBuilder, scenario: Scenario, lcm) -> DualArmSta
             channel(P.status_channel, arm.name), lcmt_panda_status, lcm, publish_period=P.status_period,
             use_cpp_serializer=True))
         builder.Connect(sender.get_output_port(), pub.get_input_port())
+    station.command_input = commands
     return station
 
 
@@ -275,7 +293,10 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
     arms = load_dual_arm(plant, scene_graph, scenario)
     q0 = initial_positions(plant, arms, scenario)
     nq, nv = plant.num_positions(), plant.num_velocities()
-    statuses = builder.AddNamedSystem("status_input", StatusInput(arms, q0, scenario.control_period, P.status_timeout))
+    # The statuses are read at the driver's rate, the last read STATUS_LEAD before each law update: the
+    # law sees a status at most a status period (and STATUS_LEAD) old.
+    statuses = builder.AddNamedSystem("status_input", StatusInput(
+        arms, q0, P.status_period, P.status_timeout, offset=P.status_period - STATUS_LEAD))
     for arm in arms:
         sub = builder.AddNamedSystem(f"status_subscriber_{arm.name}", LcmSubscriberSystem.Make(
             channel(P.status_channel, arm.name), lcmt_panda_status, lcm))
@@ -293,7 +314,7 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
     builder.Connect(controller_outputs(builder, law)["desired_state"], gate.GetInputPort("desired_state"))
     builder.Connect(statuses.GetOutputPort("estimated_state"), gate.GetInputPort("estimated_state"))
     builder.Connect(statuses.GetOutputPort("healthy"), gate.GetInputPort("healthy"))
-    command = filtered(builder, model, scenario, gate.get_output_port())  # a hold within the limits too
+    command = filtered(builder, model, scenario, gate.get_output_port(), offset=PUBLISH_DELAY / 2)  # a hold too
     for arm in arms:
         n = len(arm.q_indices)
         sender = builder.AddNamedSystem(f"command_sender_{arm.name}", PandaCommandSender(n, POSITION_AND_VELOCITY))
@@ -303,7 +324,7 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
             builder.Connect(pick.get_output_port(), sender.GetInputPort(port))
         pub = builder.AddNamedSystem(f"command_publisher_{arm.name}", LcmPublisherSystem.Make(
             channel(P.command_channel, arm.name), lcmt_panda_command, lcm, publish_period=scenario.control_period,
-            use_cpp_serializer=True))
+            publish_offset=PUBLISH_DELAY, use_cpp_serializer=True))  # just after the update it carries
         builder.Connect(sender.get_output_port(), pub.get_input_port())
     monitor = builder.AddNamedSystem("clearance_monitor", ArmClearanceMonitor(scene_graph.model_inspector()))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_input_port())
@@ -342,3 +363,53 @@ def control_metrics(controller: LcmController, root_context, scenario: Scenario)
             "goal_error_m": {n: round(e[-1], 6) for n, e in err.items()}, "reached": reached,
             "time_to_goal_s": time_to_goal, "statuses": controller.statuses.counts(root_context),
             "held_s": round(float((~seen).sum() * scenario.control_period), 3)}
+
+
+class MessageMeter:
+    """What a process saw of the bus, kept outside its diagram (no System holds it): the wall-clock time
+    at which each message on `channels` was first dispatched to this process, by its utime (the
+    first field of every lcmt_panda_* message), and, where `published` is filled (`watch_publishes`),
+    the wall-clock time of each command publish with the statuses it was computed from."""
+
+    def __init__(self, lcm, channels):
+        self.arrivals = {ch: {} for ch in channels}
+        self.published = {}  # control step -> (wall time, the utime of each arm's status used)
+        for ch in channels:
+            lcm.Subscribe(ch, lambda data, ch=ch: self.arrivals[ch].setdefault(struct.unpack_from(">q", data, 8)[0],
+                                                                                 time.perf_counter()))
+
+    def lost(self, period: float) -> dict:
+        """Per channel: the messages missing between its first and its last (utimes every `period`)."""
+        out = {}
+        for ch, seen in self.arrivals.items():
+            u = sorted(seen)
+            out[ch] = 0 if len(u) < 2 else max(round((u[-1] - u[0]) * 1e-6 / period) + 1 - len(u), 0)
+        return out
+
+    def watch_publishes(self, simulator, statuses: "StatusInput", status_channels, period: float) -> None:
+        """Record, after each Simulator step that ends at a command publish (PUBLISH_DELAY after a
+        control update), the wall-clock time and the statuses the command was computed from."""
+        from pydrake.systems.framework import EventStatus
+
+        def monitor(root):
+            k = (root.get_time() - PUBLISH_DELAY) / period
+            if k > -0.5 and abs(k - round(k)) < 1e-6 and round(k) not in self.published:
+                self.published[round(k)] = (time.perf_counter(), statuses.last_utimes(root))
+            return EventStatus.Succeeded()
+
+        self._status_channels = list(status_channels)
+        simulator.set_monitor(monitor)
+
+    def latency_ms(self) -> dict | None:
+        """End-to-end latency: from the dispatch of a status to the publish of the command computed
+        from it (the older of the two arms' statuses), median / p99 / max [ms]; None without any."""
+        lat = []
+        for wall, utimes in self.published.values():
+            seen = [self.arrivals[ch].get(u) for ch, u in zip(self._status_channels, utimes)]
+            if all(s is not None for s in seen):
+                lat.append(wall - min(seen))
+        if not lat:
+            return None
+        lat = np.asarray(lat) * 1e3
+        return {"median": round(float(np.median(lat)), 3), "p99": round(float(np.percentile(lat, 99)), 3),
+                "max": round(float(lat.max()), 3), "commands": len(lat)}

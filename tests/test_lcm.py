@@ -4,9 +4,13 @@ loopback (udpm, ttl 0)."""
 
 import json
 import math
+import os
+import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 from pathlib import Path
 
@@ -120,25 +124,76 @@ class TestLockstep(unittest.TestCase):
         self.assertTrue(np.isfinite(r.port(r.control, r.ctl.statuses, "estimated_state")).all())
 
 
+GROUP = "239.255.76.67"  # the default bus's multicast group (lcm.url)
+
+
+def loopback_route() -> str | None:
+    """None where the LCM group is routed to this machine's loopback (routing it there as root where
+    no route exists), else why not: the two-process tests never send to another interface."""
+    def route():
+        r = subprocess.run(["ip", "route", "get", GROUP], capture_output=True, text=True)
+        return r.stdout if r.returncode == 0 else ""
+    if shutil.which("ip") is None:
+        return "no `ip` command to check the route of the LCM group"
+    if " dev lo" not in route() and os.geteuid() == 0:
+        subprocess.run(["ip", "route", "add", f"{GROUP}/32", "dev", "lo"], capture_output=True)
+    return None if " dev lo" in route() else f"{GROUP} is not routed to lo (as root: ip route add {GROUP}/32 dev lo)"
+
+
+def start(role, *args, duration):
+    return subprocess.Popen([sys.executable, str(ROOT / "run_sim.py"), role, "crossing", "--duration", str(duration),
+                             *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 class TestTwoProcesses(unittest.TestCase):
+    def setUp(self):
+        why = loopback_route()
+        if why:
+            self.skipTest(why)
+
     @pytest.mark.slow
     def test_driver_and_control_over_udpm_on_this_machine(self):
         """`run_sim.py driver` and `run_sim.py control` as two processes for 3.5 s each, on the
         default bus (udpm, ttl 0: it never leaves this machine): the controller reaches both goals
-        of `crossing` and keeps d."""
+        of `crossing` and keeps d; both write their JSON (latency, lost messages, late periods)."""
         with tempfile.TemporaryDirectory() as d:
-            out = Path(d) / "control.json"
-            driver = subprocess.Popen([sys.executable, str(ROOT / "run_sim.py"), "driver", "crossing", "--duration", "4.5"],
-                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            control = subprocess.run([sys.executable, str(ROOT / "run_sim.py"), "control", "crossing", "--method",
-                                      "vp_apf", "--duration", "3.5", "--json", str(out)],
-                                     cwd=ROOT, capture_output=True, text=True, timeout=120)
-            driver.wait(timeout=120)
-            self.assertEqual(control.returncode, 0, control.stderr)
-            self.assertEqual(driver.returncode, 0, driver.stderr.read() if driver.stderr else "")
-            m = json.loads(out.read_text())
+            out, out_driver = Path(d) / "control.json", Path(d) / "driver.json"
+            driver = start("driver", "--json", str(out_driver), duration=4.5)
+            control = start("control", "--method", "vp_apf", "--json", str(out), duration=3.5)
+            _, err = control.communicate(timeout=120)
+            _, err_driver = driver.communicate(timeout=120)
+            self.assertEqual(control.returncode, 0, err)
+            self.assertEqual(driver.returncode, 0, err_driver)
+            m, md = json.loads(out.read_text()), json.loads(out_driver.read_text())
         self.assertTrue(m["reached"]["left"] and m["reached"]["right"], m)
         self.assertGreaterEqual(m["min_distance_m"], 0.1)
+        lat = m["latency_ms"]
+        self.assertGreater(lat["commands"], 500)  # one per control period heard from both arms
+        self.assertGreater(lat["median"], 0.0)
+        self.assertLessEqual(lat["median"], lat["p99"])
+        self.assertEqual(set(m["statuses_lost"]), {"left", "right"})
+        self.assertEqual(set(md["commands"]), {"left", "right"})
+        self.assertGreater(md["commands"]["left"]["received"], 500)
+        self.assertIsInstance(md["missed_control_periods"], int)
+
+    @pytest.mark.slow
+    def test_ctrl_c_stops_both_with_one_line_and_their_json(self):
+        """SIGINT (Ctrl-C) to each process mid-run: exit 130, the summary says so, no traceback, and
+        the JSON is written."""
+        with tempfile.TemporaryDirectory() as d:
+            out, out_driver = Path(d) / "control.json", Path(d) / "driver.json"
+            driver = start("driver", "--json", str(out_driver), duration=60)
+            control = start("control", "--method", "vp_apf", "--json", str(out), duration=60)
+            time.sleep(8.0)  # past the imports and the law's compile check: inside the run
+            for p in (control, driver):
+                p.send_signal(signal.SIGINT)
+            results = [p.communicate(timeout=60) for p in (control, driver)]
+            for p, (stdout, stderr) in zip((control, driver), results):
+                self.assertEqual(p.returncode, 130, stderr)
+                self.assertIn("stopped by Ctrl-C", stdout)
+                self.assertNotIn("Traceback", stderr)
+            self.assertTrue(json.loads(out.read_text())["stopped"])
+            self.assertTrue(json.loads(out_driver.read_text())["stopped"])
 
 
 if __name__ == "__main__":
