@@ -22,10 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
-from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
 FILTERS = ("none", "ruckig")
 POSITION_TOLERANCE = 1e-9  # [rad] past a limit that is not worth another try
+POSITION_MARGIN = 5e-4  # [rad] a braking joint aims this far inside its limit (Ruckig's stops are not exact)
 POSITION_TRIES = 8  # Ruckig calls per command at most, each aiming shorter where the last passed a limit
 
 
@@ -79,13 +80,18 @@ class JerkLimitedCommand(LeafSystem):
         self._limits, self._dt = limits, float(period)
         n = len(q0)
         self._n = n
-        # A joint moving at speed s at the end of a trajectory goes on at s until the next command, a
-        # period later, and then needs as far again to stop (the deceleration ramped up at the jerk
-        # limit, held at its limit, ramped down: an upper bound): ahead = s·(dt + a/2j) + s²/2a.
+        # Ruckig's velocity interface needs a finite acceleration: an unlimited one reaches any speed
+        # within a thousandth of a period.
+        self._acceleration = np.where(np.isfinite(limits.acceleration), limits.acceleration,
+                                      1e3 * limits.velocity / self._dt)
+        # How far a joint commanded at speed s may still go (`_past_limit`): on at s for two periods
+        # (this one, and the next, in which it may start braking), then braking (the deceleration
+        # ramped up at the jerk limit, held at its limit, ramped down: an upper bound):
+        # s·(2 dt + a/2j) + s²/2a; no braking distance where the acceleration is unlimited.
         with np.errstate(divide="ignore", invalid="ignore"):
             finite_a = np.isfinite(limits.acceleration)
-            self._ahead_1 = self._dt + np.where(finite_a & np.isfinite(limits.jerk),
-                                                limits.acceleration / (2.0 * limits.jerk), 0.0)
+            self._ahead_1 = 2.0 * self._dt + np.where(finite_a & np.isfinite(limits.jerk),
+                                                      limits.acceleration / (2.0 * limits.jerk), 0.0)
             self._ahead_2 = np.where(finite_a, 1.0 / (2.0 * limits.acceleration), 0.0)
         self._desired = self.DeclareVectorInputPort("desired_state", 2 * n)
         self._x = self.DeclareDiscreteState(BasicVector(np.concatenate([np.asarray(q0, float), np.zeros(2 * n)])))
@@ -93,42 +99,63 @@ class JerkLimitedCommand(LeafSystem):
         self.DeclareVectorOutputPort("commanded_state", 2 * n, self._output, prerequisites_of_calc={self.xd_ticket()})
 
     def next_command(self, pva: np.ndarray, desired: np.ndarray) -> np.ndarray:
-        """[p; v; a] one period on from the command `pva` ([p; v; a]) towards `desired` ([q; v])."""
+        """[p; v; a] one period on from the command `pva` ([p; v; a]) towards `desired` ([q; v]).
+
+        The command follows the law's velocity (Ruckig's velocity interface), so that a command held
+        back by the limits does not wind up behind the law's own desired position: the laws are
+        velocity laws (Eq 21–23), their desired position the integral of that velocity. A joint
+        whose command, a period on, could no longer stop before a position limit brakes towards it
+        instead (the position interface, aiming short of the limit by whatever it would pass it)."""
         n, L = self._n, self._limits
         inp = InputParameter(n)
         inp.synchronization = Synchronization.Phase
         inp.current_position, inp.current_velocity, inp.current_acceleration = pva[:n], pva[n:2 * n], pva[2 * n:]
-        target = np.clip(desired[:n], L.lower, L.upper)
-        speed = np.clip(desired[n:], -L.velocity, L.velocity)
-        speed[((target >= L.upper) & (speed > 0.0)) | ((target <= L.lower) & (speed < 0.0))] = 0.0  # stop at a limit
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = L.velocity, self._acceleration, L.jerk
         inp.target_acceleration = np.zeros(n)
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = L.velocity, L.acceleration, L.jerk
-        generator, trajectory = Ruckig(n), Trajectory(n)  # made per command: no state outside the context
-        for _ in range(POSITION_TRIES):
-            inp.target_position, inp.target_velocity = target, speed
-            try:
-                result = generator.calculate(inp, trajectory)
-            except RuckigError:  # Ruckig's phase synchronisation fails on some near-zero motions
-                inp.synchronization = Synchronization.No
-                result = generator.calculate(inp, trajectory)
-            if result not in (Result.Working, Result.Finished):
-                raise RuntimeError(f"command_filter: Ruckig found no trajectory within the limits ({result.name}) "
-                                   f"from the command {np.round(pva, 4).tolist()}")
-            s = np.abs(speed)
-            ahead = target + np.sign(speed) * (s * self._ahead_1 + s * s * self._ahead_2)
-            extrema = trajectory.position_extrema
-            high = np.maximum(np.array([e.max for e in extrema]), ahead)
-            low = np.minimum(np.array([e.min for e in extrema]), ahead)
-            over = np.maximum(high - L.upper, 0.0) - np.maximum(L.lower - low, 0.0)
-            over[np.abs(over) < POSITION_TOLERANCE] = 0.0
-            if not over.any():
-                break
-            # The command would pass a position limit on its way (braking from its speed): aim short of
-            # the target by as much, stopping there; the next try overshoots less.
-            passing = over != 0.0
-            target, speed = np.where(passing, target - over, target), np.where(passing, 0.0, speed)
-        p, v, a = trajectory.at_time(self._dt)
-        return np.array(p + v + a)
+        inp.control_interface = ControlInterface.Velocity
+        inp.target_velocity = np.clip(desired[n:], -L.velocity, L.velocity)
+        trajectory = self._calculate(inp, pva)
+        p, v, a = (np.array(x) for x in trajectory.at_time(self._dt))
+        braking = self._past_limit(p, v, a)
+        if braking.any():  # those joints brake towards their limit; the others follow the law's velocity
+            inp.per_dof_control_interface = [ControlInterface.Position if b else ControlInterface.Velocity
+                                             for b in braking]
+            target = np.where(v > 0.0, L.upper - POSITION_MARGIN, L.lower + POSITION_MARGIN)
+            speed = np.where(braking, 0.0, inp.target_velocity)
+            for _ in range(POSITION_TRIES):
+                inp.target_position, inp.target_velocity = target, speed
+                trajectory = self._calculate(inp, pva)
+                extrema = trajectory.position_extrema
+                over = (np.maximum(np.array([e.max for e in extrema]) - L.upper, 0.0)
+                        - np.maximum(L.lower - np.array([e.min for e in extrema]), 0.0))
+                over[~braking | (np.abs(over) < POSITION_TOLERANCE)] = 0.0
+                if not over.any():
+                    break
+                target = target - over  # it would pass the limit braking: aim short by as much
+            p, v, a = (np.array(x) for x in trajectory.at_time(self._dt))
+        return np.concatenate([p, v, a])
+
+    def _calculate(self, inp, pva) -> Trajectory:
+        generator, trajectory = Ruckig(self._n), Trajectory(self._n)  # per command: no state outside the context
+        try:
+            result = generator.calculate(inp, trajectory)
+        except RuckigError:  # Ruckig's phase synchronisation fails on some near-zero motions
+            inp.synchronization = Synchronization.No
+            result = generator.calculate(inp, trajectory)
+        if result not in (Result.Working, Result.Finished):
+            raise RuntimeError(f"command_filter: Ruckig found no trajectory within the limits ({result.name}) "
+                               f"from the command {np.round(pva, 4).tolist()}")
+        return trajectory
+
+    def _past_limit(self, p, v, a) -> np.ndarray:
+        """Joints whose command (p, v, a) could pass a position limit: going on for a period and then
+        braking (the speed it still gains while its acceleration ramps down included)."""
+        L = self._limits
+        with np.errstate(invalid="ignore"):
+            gain = np.where((a * v > 0.0) & np.isfinite(L.jerk), a * a / (2.0 * L.jerk), 0.0)
+        s = np.abs(v) + gain
+        ahead = p + np.sign(v) * (s * self._ahead_1 + s * s * self._ahead_2)
+        return (ahead > L.upper - POSITION_MARGIN) | (ahead < L.lower + POSITION_MARGIN)
 
     def _output(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._x).get_value()[:2 * self._n])

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.controllers import command_limits
 from diagrams.scenario import load_scenario
@@ -27,17 +28,23 @@ def panda_limits():
     return command_limits(station.plant, station.arms, sc), station.q0
 
 
-def filtered_step(limits, q0, desired, duration=1.0):
-    """The filter alone on a constant desired state: its commands every period."""
+def filtered(limits, q0, times, positions, duration=1.0):
+    """The filter alone on a desired state that moves through `positions` (n × len(times)) linearly
+    (its velocity the slope): the desired and the commanded states every period."""
     builder = DiagramBuilder()
-    source = builder.AddSystem(ConstantVectorSource(desired))
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, positions),
+                                                output_derivative_order=1))
     f = builder.AddSystem(JerkLimitedCommand(limits, q0, DT, offset=0.001))
     builder.Connect(source.get_output_port(), f.get_input_port())
-    log = LogVectorOutput(f.get_output_port(), builder, DT)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    desired = LogVectorOutput(source.get_output_port(), builder, DT)
+    commanded = LogVectorOutput(f.get_output_port(), builder, DT)
+    simulator = Simulator(builder.Build())
     simulator.AdvanceTo(duration)
-    return log.FindLog(simulator.get_context()).data()
+    ctx = simulator.get_context()
+    return desired.FindLog(ctx).data(), commanded.FindLog(ctx).data()
+
+
+NONE = {"position": 0, "velocity": 0, "acceleration": 0, "jerk": 0}
 
 
 class TestFilterAlone(unittest.TestCase):
@@ -52,25 +59,25 @@ class TestFilterAlone(unittest.TestCase):
         self.assertAlmostEqual(L.velocity[0], 2.175)
         self.assertTrue(np.isfinite(L.jerk).all())
 
-    def test_a_step_is_followed_within_every_limit(self):
-        n = len(self.q0)
-        step = np.r_[self.q0 + 0.3, np.zeros(n)]
-        unfiltered = np.c_[np.r_[self.q0, np.zeros(n)], np.tile(step[:, None], 199)]  # the step itself
-        self.assertGreater(limit_violations(unfiltered, self.limits, DT)["acceleration"], 0)  # the count can fail
-        commands = filtered_step(self.limits, self.q0, step)
-        self.assertEqual(limit_violations(commands, self.limits, DT),
-                         {"position": 0, "velocity": 0, "acceleration": 0, "jerk": 0})
-        np.testing.assert_allclose(commands[:n, -1], step[:n], atol=1e-9)  # there within 1 s
-        np.testing.assert_allclose(commands[n:, -1], 0.0, atol=1e-9)
+    def test_a_velocity_step_is_followed_within_every_limit(self):
+        """The desired state starts moving at 1 rad/s at once (an infinite acceleration), for 0.4 s."""
+        n, L = len(self.q0), self.limits
+        desired, commands = filtered(L, self.q0, [0.0, 0.2, 0.6], np.c_[self.q0, self.q0, self.q0 + 0.4])
+        self.assertGreater(limit_violations(desired, L, DT)["acceleration"], 0)  # the count can fail
+        self.assertEqual(limit_violations(commands, L, DT), NONE)
+        v = commands[n:]
+        np.testing.assert_allclose(v[:, int(0.5 / DT)], 1.0, atol=1e-6)  # following the law's speed
+        np.testing.assert_allclose(v[:, -1], 0.0, atol=1e-9)  # and stopping with it
+        lag = desired[:n, -1] - commands[:n, -1]  # as late to stop as to start: about where the law is
+        self.assertLess(np.abs(lag).max(), 0.01, lag)
 
     def test_a_desired_state_past_a_joint_limit_stops_at_the_limit(self):
-        n = len(self.q0)
-        L = self.limits
-        desired = np.r_[L.upper + 0.5, np.full(n, 1.0)]  # past every upper limit, moving on
+        n, L = len(self.q0), self.limits
         start = np.clip(L.upper - 0.3, L.lower, L.upper)
-        commands = filtered_step(L, start, desired, duration=2.0)
-        self.assertEqual(limit_violations(commands, L, DT)["position"], 0)
-        np.testing.assert_allclose(commands[:n, -1], L.upper, atol=1e-6)
+        _, commands = filtered(L, start, [0.0, 2.0], np.c_[start, start + 2.0], duration=2.0)  # at 1 rad/s, on
+        self.assertEqual(limit_violations(commands, L, DT), NONE)
+        np.testing.assert_allclose(commands[:n, -1], L.upper, atol=1e-3)
+        np.testing.assert_allclose(commands[n:, -1], 0.0, atol=1e-9)
 
     def test_an_unlimited_acceleration_limits_velocity_only(self):
         """The paper arm publishes no acceleration or jerk: the filter then limits the speed alone."""
@@ -78,11 +85,11 @@ class TestFilterAlone(unittest.TestCase):
         station = make_dual_arm_station(sc)
         L = command_limits(station.plant, station.arms, sc)
         self.assertTrue(np.isinf(L.acceleration).all() and np.isinf(L.jerk).all())
-        n = len(station.q0)
-        commands = filtered_step(L, station.q0, np.r_[station.q0 + 1.0, np.zeros(n)], duration=0.5)
-        v = commands[n:]
+        n, q0 = len(station.q0), station.q0
+        fast = 2.0 * L.velocity.max()
+        _, commands = filtered(L, q0, [0.0, 0.5], np.c_[q0, q0 + 0.5 * fast], duration=0.4)
         self.assertEqual(limit_violations(commands, L, DT)["velocity"], 0)
-        self.assertGreater(np.abs(v).max(), 0.99 * L.velocity.min())  # at the speed limit, not slower
+        np.testing.assert_allclose(commands[n:, 1:], np.tile(L.velocity[:, None], commands.shape[1] - 1), atol=1e-9)
 
 
 class TestInTheLoop(unittest.TestCase):
