@@ -475,10 +475,14 @@ def run_lcm_cli(args, role: str) -> int:
         part.plant.SetPositions(part.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), part.q0)
     else:
         meter.watch_publishes(simulator, part.statuses, meter.arrivals, sc.control_period)
-    simulator.set_target_realtime_rate(1.0)
     stopped = False
     try:
-        simulator.AdvanceTo(sc.duration)
+        simulator.Initialize()
+        if role == "driver":
+            lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period)
+        else:  # wake STATUS_LEAD before each status read, run on past the command's publish
+            lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period,
+                                    lead=2 * lcm_robot.STATUS_LEAD, after=lcm_robot.PUBLISH_DELAY)
     except KeyboardInterrupt:
         stopped = True
     root = simulator.get_context()

@@ -413,3 +413,24 @@ class MessageMeter:
         lat = np.asarray(lat) * 1e3
         return {"median": round(float(np.median(lat)), 3), "p99": round(float(np.percentile(lat, 99)), 3),
                 "max": round(float(lat.max()), 3), "commands": len(lat)}
+
+
+def advance_paced(simulator, lcm, duration: float, period: float, *, lead: float = 0.0, after: float = 0.0) -> None:
+    """Advance `simulator` to `duration` at real-time rate 1.0, dispatching `lcm`'s messages while it
+    waits. Drake's own pacing (`set_target_realtime_rate`) sleeps between steps, so a message that
+    arrives during a sleep waits for the step after the next; here every `period`, the simulator
+    waits (handling each message as it arrives) until `lead` before the period's instant by the wall
+    clock, then runs to `after` it (the controller: the statuses read, the law's update and the
+    command published, at once)."""
+    start = time.perf_counter()
+    k = round(simulator.get_context().get_time() / period)
+    while simulator.get_context().get_time() < duration - 1e-12:
+        k += 1
+        due = start + k * period - lead
+        while (remaining := due - time.perf_counter()) > 0.0:
+            if remaining > 1e-3:
+                lcm.HandleSubscriptions(int(remaining * 1e3))  # returns at the first message
+            else:
+                lcm.HandleSubscriptions(0)
+                time.sleep(min(remaining, 1e-4))
+        simulator.AdvanceTo(min(k * period + after, duration))

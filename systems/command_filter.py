@@ -3,7 +3,7 @@ within the robot's limits before the command leaves the controller (`command_fil
 
 The filter is Ruckig's online trajectory generation (`ruckig` on PyPI, Berscheid and Kröger, RSS
 2021): every control period it moves the commanded state, from where it is (position, velocity,
-acceleration), time-optimally towards the law's desired state within the limits, the joints in
+acceleration), time-optimally towards the law's desired velocity within the limits, the joints in
 phase (`Synchronization.Phase`: the command moves along the law's direction in joint space; each
 joint on its own where Ruckig cannot phase them), and commands where that trajectory is one period
 later. Its accelerations are continuous and change by at most the jerk limit: what Franka's driver
@@ -11,10 +11,10 @@ asks of the commands it accepts. A limit that the robot does not publish (`inf`)
 paper arm (no acceleration or jerk published) only positions and velocities are limited.
 
 Ruckig's own position limits are not enforced in the version on PyPI, so positions are limited
-here: the target is clipped to the joint's range, and where the trajectory (or, past its end, the
-joint going on at its final speed for a period and then braking) would pass a limit, the target is
-moved short of it by as much and the joint aims to stop there (`next_command`). `limit_violations`
-counts what a commanded trajectory does, so that every run shows whether that suffices."""
+here: a joint whose command, going on for two periods and then braking, could pass a limit brakes
+towards it instead (Ruckig's position interface, POSITION_MARGIN inside the limit, aiming shorter by
+whatever a try would pass it; `next_command`). `limit_violations` counts what a commanded trajectory
+does, so that every run shows whether that suffices."""
 
 from __future__ import annotations
 
@@ -24,7 +24,6 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
-FILTERS = ("none", "ruckig")
 POSITION_TOLERANCE = 1e-9  # [rad] past a limit that is not worth another try
 POSITION_MARGIN = 5e-4  # [rad] a braking joint aims this far inside its limit (Ruckig's stops are not exact)
 POSITION_TRIES = 8  # Ruckig calls per command at most, each aiming shorter where the last passed a limit
@@ -72,7 +71,8 @@ class JerkLimitedCommand(LeafSystem):
     desired_state, commanded_state: [q; v] of the plant (n positions, n velocities). Every `period`,
     `offset` after the law's update (the plant's step: the command then reaches the plant one plant
     step later than unfiltered, and the filter runs once per period), the command moves to where the
-    trajectory from the last command towards the law's desired state is one period on. State: the
+    trajectory from the last command towards the law's velocity is one period on (`next_command`).
+    State: the
     command's position, velocity and acceleration; it starts at rest at q0."""
 
     def __init__(self, limits: JointLimits, q0, period: float, offset: float):
