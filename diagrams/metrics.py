@@ -95,7 +95,7 @@ def command_limit_violations(sim) -> dict:
 
 
 def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
-    """The `--json` record of a run (keys documented in the README)."""
+    """The `--json` record of a run (its keys: docs/metrics.md)."""
     sc, station = sim.scenario, sim.station
     plant = station.plant
     logs = sim.logs()
