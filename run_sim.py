@@ -194,10 +194,11 @@ def summary(m: dict, json_path: Path | None = None) -> str:
         lines.append(("real time", f"{m['missed_control_periods']} control periods started late "
                                    f"(worst {m['worst_lateness_s'] * 1e3:.1f} ms) at real-time rate {m['realtime_rate']:g}"))
     broken = {k: n for k, n in (m.get("command_limit_violations") or {}).items() if n}
-    if m.get("command_filter", "none") != "none" or broken:
+    command_filter = m.get("command_filter", "none")
+    if command_filter != "none" or broken:
         lines.append(("commands", (", ".join(f"{n} samples past the {k} limit" for k, n in broken.items()) or
                                    "within every joint limit")
-                      + (f" ({m['command_filter']} filter)" if m.get("command_filter", "none") != "none" else "")))
+                      + (f" ({command_filter} filter)" if command_filter != "none" else "")))
     note = pid_note(m)
     if note:
         lines.append(("joint PIDs", note))
@@ -470,11 +471,11 @@ def run_lcm_cli(args, role: str) -> int:
     simulator = Simulator(builder.Build())
     arms = [a.name for a in part.arms]
     heard = sc.lcm.command_channel if role == "driver" else sc.lcm.status_channel
-    meter = lcm_robot.MessageMeter(lcm, [lcm_robot.channel(heard, a) for a in arms])
+    meter = lcm_robot.MessageMeter(lcm, {a: lcm_robot.channel(heard, a) for a in arms})
     if role == "driver":
         part.plant.SetPositions(part.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), part.q0)
     else:
-        meter.watch_publishes(simulator, part.statuses, meter.arrivals, sc.control_period)
+        meter.watch_publishes(simulator, part.statuses, sc.control_period)
     stopped = False
     try:
         simulator.Initialize()
@@ -487,10 +488,10 @@ def run_lcm_cli(args, role: str) -> int:
         stopped = True
     root = simulator.get_context()
     lateness = monitor.summary(root)
-    lost = dict(zip(arms, meter.lost(sc.control_period if role == "driver" else sc.lcm.status_period).values()))
+    lost = meter.lost(sc.control_period if role == "driver" else sc.lcm.status_period)
     if role == "driver":
         m = {"role": "driver", "sim_time_s": round(root.get_time(), 6), "stopped": stopped,
-             "commands": {a: {"received": len(meter.arrivals[lcm_robot.channel(heard, a)]), "lost": lost[a],
+             "commands": {a: {"received": len(meter.arrivals[a]), "lost": lost[a],
                               **part.command_input.counts(root)[a]} for a in arms}, **lateness}
         print(f"driver: {root.get_time():.2f} s at real-time rate 1, {lateness['missed_control_periods']} control "
               f"periods late (worst {lateness['worst_lateness_s'] * 1e3:.1f} ms); commands "

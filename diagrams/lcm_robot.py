@@ -366,29 +366,31 @@ def control_metrics(controller: LcmController, root_context, scenario: Scenario)
 
 
 class MessageMeter:
-    """What a process saw of the bus, kept outside its diagram (no System holds it): the wall-clock time
-    at which each message on `channels` was first dispatched to this process, by its utime (the
-    first field of every lcmt_panda_* message), and, where `published` is filled (`watch_publishes`),
-    the wall-clock time of each command publish with the statuses it was computed from."""
+    """What a process saw of the bus, kept outside its diagram (no System holds it): for each arm, the
+    wall-clock time at which each message on its channel (`channels`: arm name → channel) was first
+    dispatched to this process, by its utime (the first field of every lcmt_panda_* message), and,
+    where `watch_publishes` fills `published`, the wall-clock time of each command publish with the
+    statuses it was computed from."""
 
-    def __init__(self, lcm, channels):
-        self.arrivals = {ch: {} for ch in channels}
+    def __init__(self, lcm, channels: dict):
+        self.arrivals = {arm: {} for arm in channels}
         self.published = {}  # control step -> (wall time, the utime of each arm's status used)
-        for ch in channels:
-            lcm.Subscribe(ch, lambda data, ch=ch: self.arrivals[ch].setdefault(struct.unpack_from(">q", data, 8)[0],
-                                                                                 time.perf_counter()))
+        for arm, ch in channels.items():
+            lcm.Subscribe(ch, lambda data, arm=arm: self.arrivals[arm].setdefault(struct.unpack_from(">q", data, 8)[0],
+                                                                                   time.perf_counter()))
 
     def lost(self, period: float) -> dict:
-        """Per channel: the messages missing between its first and its last (utimes every `period`)."""
+        """Per arm: the messages missing between its first and its last (utimes every `period`)."""
         out = {}
-        for ch, seen in self.arrivals.items():
+        for arm, seen in self.arrivals.items():
             u = sorted(seen)
-            out[ch] = 0 if len(u) < 2 else max(round((u[-1] - u[0]) * 1e-6 / period) + 1 - len(u), 0)
+            out[arm] = 0 if len(u) < 2 else max(round((u[-1] - u[0]) * 1e-6 / period) + 1 - len(u), 0)
         return out
 
-    def watch_publishes(self, simulator, statuses: "StatusInput", status_channels, period: float) -> None:
+    def watch_publishes(self, simulator, statuses: "StatusInput", period: float) -> None:
         """Record, after each Simulator step that ends at a command publish (PUBLISH_DELAY after a
-        control update), the wall-clock time and the statuses the command was computed from."""
+        control update), the wall-clock time and the statuses (`statuses`, this meter's arms in
+        order) the command was computed from."""
         from pydrake.systems.framework import EventStatus
 
         def monitor(root):
@@ -397,7 +399,6 @@ class MessageMeter:
                 self.published[round(k)] = (time.perf_counter(), statuses.last_utimes(root))
             return EventStatus.Succeeded()
 
-        self._status_channels = list(status_channels)
         simulator.set_monitor(monitor)
 
     def latency_ms(self) -> dict | None:
@@ -405,7 +406,7 @@ class MessageMeter:
         from it (the older of the two arms' statuses), median / p99 / max [ms]; None without any."""
         lat = []
         for wall, utimes in self.published.values():
-            seen = [self.arrivals[ch].get(u) for ch, u in zip(self._status_channels, utimes)]
+            seen = [arrivals.get(u) for arrivals, u in zip(self.arrivals.values(), utimes)]
             if all(s is not None for s in seen):
                 lat.append(wall - min(seen))
         if not lat:

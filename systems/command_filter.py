@@ -104,7 +104,7 @@ class JerkLimitedCommand(LeafSystem):
         The command follows the law's velocity (Ruckig's velocity interface), so that a command held
         back by the limits does not wind up behind the law's own desired position: the laws are
         velocity laws (Eq 21–23), their desired position the integral of that velocity. A joint
-        whose command, a period on, could no longer stop before a position limit brakes towards it
+        whose command, a period on, could pass a position limit (`_past_limit`) brakes towards it
         instead (the position interface, aiming short of the limit by whatever it would pass it)."""
         n, L = self._n, self._limits
         inp = InputParameter(n)
@@ -148,8 +148,9 @@ class JerkLimitedCommand(LeafSystem):
         return trajectory
 
     def _past_limit(self, p, v, a) -> np.ndarray:
-        """Joints whose command (p, v, a) could pass a position limit: going on for a period and then
-        braking (the speed it still gains while its acceleration ramps down included)."""
+        """Joints whose command (p, v, a) could pass a position limit, within POSITION_MARGIN: going on
+        for two periods and then braking (the speed it still gains while its acceleration ramps down
+        included)."""
         L = self._limits
         with np.errstate(invalid="ignore"):
             gain = np.where((a * v > 0.0) & np.isfinite(L.jerk), a * a / (2.0 * L.jerk), 0.0)
