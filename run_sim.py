@@ -8,7 +8,7 @@ Usage:
   python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--set BLOCK.FIELD=VALUE]
                           [--grid BLOCK.FIELD=V1,V2,...] [--dask local|ADDRESS] [--duration S]
                           [--json PATH] [--plots DIR] [--resume]
-  python run_sim.py perf [--repeat R] [--json PATH]
+  python run_sim.py perf [--repeat R] [--robot R] [--plans N] [--ompl] [--json PATH]
   python run_sim.py list
 
 `run` (also what `python run_sim.py` alone does) simulates one built-in SCENARIO (default: paper) or,
@@ -115,6 +115,10 @@ def _parser() -> argparse.ArgumentParser:
     perf.add_argument("--repeat", type=int, default=5, help="timed runs of each method (default 5)")
     perf.add_argument("--robot", metavar="NAME|FILE", help="time a robot's crossing task (the benchmark's crossing "
                       "task 0 of seed 0 on it) instead of the paper scenario")
+    perf.add_argument("--plans", type=int, default=10, help="vp_apf_plus's first plan is timed on this many "
+                      "benchmark tasks of each of crossing and conflicting, seeds 0 and 1 (default 10; 0: none)")
+    perf.add_argument("--ompl", action="store_true", help="also time our RRT-Connect against OMPL's on the same "
+                      "postures (needs `pip install ompl`)")
     perf.add_argument("--json", type=Path, help="write the result (every repeat, the targets) to this file")
 
     for role, text in (("driver", "the robot over LCM: the simulated station, publishing each arm's status and "
@@ -527,11 +531,18 @@ def run_lcm_cli(args, role: str) -> int:
 def run_perf_cli(args) -> int:
     if args.repeat < 1:
         raise ScenarioError("--repeat must be at least 1")
+    if args.plans < 0:
+        raise ScenarioError("--plans must be 0 or more")
+    if args.ompl:
+        try:
+            import ompl  # noqa: F401
+        except ImportError:
+            raise ScenarioError("--ompl needs the ompl package: pip install ompl") from None
     _writable(args.json, "--json")
     from diagrams.compile_kernels import ensure_compiled
     ensure_compiled()  # perf times machine code, never the interpreted kernels
     from diagrams import perf
-    result = perf.run_perf(args.repeat, robot=_robot_option(args.robot))
+    result = perf.run_perf(args.repeat, robot=_robot_option(args.robot), plans=args.plans, ompl=args.ompl)
     print(f"machine: {result['machine']}")
     print(perf.markdown(result))
     if args.json:

@@ -1,7 +1,7 @@
 """Compile every law's kernels into numba's cache: `python -m diagrams.compile_kernels`.
 
 Builds each avoiding law on the `crossing` scenario on both geometry paths (the serial chains and
-SceneGraph), so that every compiled entry point is typed and cached, then marks the cache ready
+SceneGraph), and makes vp_apf_plus's first plan, so that every compiled entry point is typed and cached, then marks the cache ready
 (`systems.kernels.cache_ready`): from then on every process of this checkout loads machine code. The
 first run on a checkout starts this in the background (`systems.kernels.start_background_compile`);
 `bench`, `perf` and the full test suite run it in the foreground first. One compile at a time: a
@@ -41,7 +41,9 @@ def compile_all() -> None:
                 sc = load_scenario("crossing")
                 sc.method = method
                 getattr(sc, method).backend = backend
-                build_simulation(sc).close()
+                with build_simulation(sc) as sim:
+                    if method == "vp_apf_plus":  # its first plan: the planner's kernels (systems.kernels.posture)
+                        sim.simulator.Initialize()
         kernels.mark_cache_ready(key)
 
 

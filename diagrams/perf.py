@@ -8,7 +8,10 @@ robot's crossing task, `scenario_of`), in one process, after a warm-up, repeated
   4. vp_apf_plus's update ≤ 1.5 × vp_apf's (its components cost at most half of the law again);
   5. with `--robot`: each law's update on the robot ≤ 1.5 × the same law's on the paper arm, both on
      the benchmark's crossing task 0 of seed 0 of their own workspace, timed in the same repeats
-     (`paper_arm[...]`).
+     (`paper_arm[...]`);
+  6. vp_apf_plus's first plan on the benchmark's crossing and conflicting tasks (`diagrams.plan_timing`,
+     on the robot's own workspace with `--robot`): median ≤ 20 ms, p99 ≤ 100 ms; with `--ompl`, our
+     RRT-Connect against OMPL's on the same postures.
 
 Each target's verdict is from the medians over the repeats; `best_runs_value` gives the same from
 each method's best repeat (interference only adds time: on a VM whose speed drifts, the two differ),
@@ -147,8 +150,10 @@ def _record_vp_apf(scenario):
     return run(sc, then=desired)
 
 
-def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, robot: str | None = None) -> dict:
-    """`scenario` (a built-in name), or `robot`'s crossing task (`scenario_of`), timed."""
+def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, robot: str | None = None,
+             plans: int = 10, ompl: bool = False) -> dict:
+    """`scenario` (a built-in name), or `robot`'s crossing task (`scenario_of`), timed; and vp_apf_plus's
+    first plan on `plans` tasks of each planned family and seed (0: not timed)."""
     name = scenario if robot is None else f"crossing task 0 of seed 0 on {robot}"
     scenario = scenario_of(scenario, robot)
     recorded = _record_vp_apf(scenario)
@@ -203,6 +208,12 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, ro
                     round(M[m]["step_median_us"][stat] / M[label]["step_median_us"][stat], 3), "<= 1.5")
         for name, (value, bound) in values.items():
             out["targets"].setdefault(name, {"target": bound})[key] = value
+    if plans:
+        from diagrams.plan_timing import plan_times
+        out["planning"] = plan_times(robot, plans, ompl=ompl)
+        for name, key, bound in (("plan_median_ms", "median_ms", "<= 20"), ("plan_p99_ms", "p99_ms", "<= 100")):
+            value = out["planning"]["all"][key]
+            out["targets"][name] = {"target": bound, "value": value, "best_runs_value": value}
     for t in out["targets"].values():
         op, bound = t["target"].split()
         t["met"] = bool(t["value"] <= float(bound))
@@ -235,6 +246,9 @@ def markdown(result: dict) -> str:
     for name, t in result["targets"].items():
         lines.append(f"| {name} | {t['value']} | {t['target']} | {'yes' if t['met'] else 'no'} | "
                      f"{t.get('best_runs_value', '–')} |")
+    if "planning" in result:
+        from diagrams.plan_timing import markdown as plan_markdown
+        lines += plan_markdown(result["planning"])
     if "split" in result:
         lines += ["", "| split of the closed loop (not a target) | value |", "|---|---|"]
         lines += [f"| {name} | {v} |" for name, v in result["split"].items()]

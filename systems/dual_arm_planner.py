@@ -14,6 +14,15 @@ collision-free joint-space path to it, with Drake's own tools.
     checker's interpolation step). The RRT is the one piece written here: pydrake has no sampling
     planner.
 
+Where the law runs on the compiled path (`use_compiled_geometry`: its serial chains and capsules), the
+postures are solved by `systems.kernels.posture.goal_posture` (the same constraints, a prioritised
+damped least-squares iteration in compiled code: about a millisecond where SNOPT with SceneGraph's
+distance gradients took 5–70 ms) and the edges, distances and configurations are checked on those
+capsules (`edge_clear`, `least_distance`), the chains having been checked against the plant and
+SceneGraph when the law was built; every goal posture is still checked by the collision checker
+before it is used. Elsewhere (a robot on the SceneGraph path) Drake's `InverseKinematics` and the
+checker do all of it.
+
 Everything is deterministic in the `rng` it is given. The planner works on the collision
 checker's own plant (the one `diffik_qp` builds), made once; it never touches the simulated plant.
 """
@@ -23,6 +32,10 @@ from __future__ import annotations
 import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, Solve
+
+from systems.kernels import posture as posture_kernels
+
+POSTURE_ITERATIONS = 200  # the compiled posture solve's iterations (each about 10–30 µs)
 
 
 class DualArmPlanner:
@@ -51,7 +64,7 @@ class DualArmPlanner:
         self.safety_distance = float(safety_distance)
         checker.set_edge_step_size(edge_step)
         self.margin = float(margin)
-        self._clearance(None)  # `free` and `edge_free` check at the padding of the last call that set one
+        self.set_clearance(None)  # `free` and `edge_free` check at the padding of the last call that set one
         self._root = self._model.CreateDefaultContext()
         self._ctx = self.plant.GetMyMutableContextFromRoot(self._root)
         self._sg_ctx = self._model.scene_graph().GetMyContextFromRoot(self._root)
@@ -62,12 +75,27 @@ class DualArmPlanner:
             self.q_lower[a.q_indices], self.q_upper[a.q_indices] = a.q_lower, a.q_upper
         self.joint_margin = float(joint_margin)
         self.ik_iterations = int(ik_iterations)
+        self.edge_step = float(edge_step)
+        self._chain = self._mask = None
 
-    def _clearance(self, margin: float | None) -> float:
+    def use_compiled_geometry(self, chains, mask) -> None:
+        """Solve postures and check edges on a law's compiled geometry (module docstring): `chains`
+        its `SerialChains` over the same positions as the checker's plant, `mask` (rows, nv) the joints
+        that move each of its geometry rows. Bound once, when the law is built."""
+        self._chain, self._mask = chains.arrays, np.ascontiguousarray(mask, dtype=float)
+        # Load the machine code now (numba's cache, ~0.1 s once per process), not in the first plan.
+        q = np.zeros(len(self.q_lower))
+        posture_kernels.goal_posture(q, q, np.zeros((2, 3)), 0, 0.0, self.q_lower, self.q_upper, self._chain,
+                                     self._mask, 1.0, 0)
+        posture_kernels.edge_clear(q, q, self._chain, 0.0, 1.0)
+        posture_kernels.least_distance(q, self._chain)
+
+    def set_clearance(self, margin: float | None = None) -> float:
         """d + margin (the planner's own margin where None), set as the collision checker's robot–robot
         padding for the call that asks."""
         clearance = self.safety_distance + (self.margin if margin is None else float(margin))
         self.checker.SetPaddingAllRobotRobotPairs(clearance)
+        self._padding = clearance
         return clearance
 
     def _ee_depths(self, nq) -> np.ndarray:
@@ -91,7 +119,10 @@ class DualArmPlanner:
 
     # -- queries ----------------------------------------------------------------------------------
     def distance(self, q) -> float:
-        """Minimum signed distance between the arms at q (SceneGraph, left-vs-right pairs)."""
+        """Minimum signed distance between the arms at q (SceneGraph's left-vs-right pairs, or the
+        compiled capsules')."""
+        if self._chain is not None:
+            return float(posture_kernels.least_distance(np.asarray(q, dtype=float), self._chain))
         self.plant.SetPositions(self._ctx, q)
         query = self._model.scene_graph().get_query_output_port().Eval(self._sg_ctx)
         return min((p.distance for p in query.ComputeSignedDistancePairwiseClosestPoints(np.inf)), default=np.inf)
@@ -102,14 +133,39 @@ class DualArmPlanner:
         return np.array([a.ee_frame.CalcPoseInWorld(self._ctx).translation() for a in self.arms])
 
     def free(self, q) -> bool:
+        """Whether the arms are at least the padding apart at q (the collision checker's answer)."""
         return bool(self.checker.CheckConfigCollisionFree(q))
 
+    def free_on_capsules(self, q) -> bool:
+        """`free` on the compiled capsules (`use_compiled_geometry`)."""
+        return bool(posture_kernels.least_distance(np.asarray(q, dtype=float), self._chain) >= self._padding)
+
     def edge_free(self, q0, q1) -> bool:
+        """Whether the straight edge q0 → q1 keeps the padding (sampled at the edge step)."""
+        if self._chain is not None:
+            return bool(posture_kernels.edge_clear(np.asarray(q0, dtype=float), np.asarray(q1, dtype=float),
+                                                   self._chain, self._padding, self.edge_step))
         return bool(self.checker.CheckEdgeCollisionFree(q0, q1))
+
+    def _bounds(self, inside: bool):
+        """The joint bounds of a posture: the limits, `joint_margin` inside them where `inside` (and
+        the limits leave room)."""
+        if not inside:
+            return self.q_lower, self.q_upper
+        lo, hi = self.q_lower + self.joint_margin, self.q_upper - self.joint_margin
+        ok = lo < hi
+        return np.where(ok, lo, self.q_lower), np.where(ok, hi, self.q_upper)
 
     # -- goal posture -----------------------------------------------------------------------------
     def _ik(self, q_start, goals, guess, leader, clearance, tol, inside=False):
         """One IK solve; `clearance`: the arms' least distance [m], or None (the other arm ignored)."""
+        if self._chain is not None:
+            lo, hi = self._bounds(inside)
+            q, feasible, _, _ = posture_kernels.goal_posture(
+                np.asarray(q_start, dtype=float), np.asarray(guess, dtype=float), np.asarray(goals, dtype=float),
+                -1 if leader is None else int(leader), -1.0 if clearance is None else float(clearance), lo, hi,
+                self._chain, self._mask, float(tol), POSTURE_ITERATIONS)
+            return q if feasible else None
         W = self.plant.world_frame()
         ik = InverseKinematics(self.plant, self._ctx)
         for i, (arm, goal) in enumerate(zip(self.arms, goals)):
@@ -149,7 +205,7 @@ class DualArmPlanner:
         inside the joint limits where the solver finds one that does. None if none."""
         q_start = np.asarray(q_start, dtype=float)
         goals = np.asarray(goals, dtype=float)
-        clearance = self._clearance(margin)
+        clearance = self.set_clearance(margin)
         free_ik = self._ik(q_start, goals, q_start, leader, clearance=None, tol=tol)
         guesses = ([free_ik] if free_ik is not None else []) + [q_start]
         if leader is not None and free_ik is not None:  # the leader at its goal, the follower where it is
@@ -185,7 +241,7 @@ class DualArmPlanner:
         or None. q_start itself may be inside the padding (a start near d): its first edge is then
         accepted if it does not bring the arms closer."""
         q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
-        self._clearance(margin)
+        self.set_clearance(margin)
         if not self.free(q_goal):
             return None
         start_ok = self.free(q_start)

@@ -119,6 +119,8 @@ class VpApfPlusController(VpApfController):
                                                 for r in range(2, len(mask))], dtype=bool)
         self._P = params
         self._planner = planner
+        if planner is not None and self.serial_chains is not None:  # plan on the law's own capsules
+            planner.use_compiled_geometry(self.serial_chains, self._mask)
         self._q0 = np.asarray(q0, dtype=float)
         self._ctx_plan = plant.CreateDefaultContext()  # scratch for the plan's end-effector positions
         P = params
@@ -243,6 +245,16 @@ class VpApfPlusController(VpApfController):
         # A yield's path keeps plan_margin; the goal posture's keeps the margin it was found with.
         path = planner.path(q, q_goal, rng, margin=P.plan_margin if yielding >= 0 else margin) if P.plan else None
         return self._planned(path, q, q_goal, goals, yielding, conflict)
+
+    def first_plan(self, q, goals) -> Plan:
+        """The plan this law's initialization asks for with the arms at q and these goals (the
+        planner's speed benchmark, `diagrams.plan_timing`)."""
+        return self._make_plan(np.asarray(q, dtype=float), np.asarray(goals, dtype=float), attempt=0)
+
+    @property
+    def planner(self):
+        """The `DualArmPlanner` this law plans with (None: none)."""
+        return self._planner
 
     def _planned(self, path, q, q_goal, goals, yielding, conflict) -> Plan:
         targets = goals.copy()

@@ -11,11 +11,17 @@ from diagrams import perf
 class TestPerf(unittest.TestCase):
     @pytest.mark.slow
     def test_result_has_every_method_and_its_verdicts_follow_the_numbers(self):
-        r = perf.run_perf(repeat=2, progress=False)
+        r = perf.run_perf(repeat=2, progress=False, plans=2)
         self.assertEqual(set(r["methods"]), set(perf.RUNS))
         self.assertEqual(set(r["targets"]), {f"{m}_step_{s}_us" for m in ("vp_apf", "t_apf", "vp_apf_plus")
                                              for s in ("median", "p99")}
-                         | {"wall_vp_apf_over_replay", "step_vp_apf_over_diffik_qp", "step_vp_apf_plus_over_vp_apf"})
+                         | {"wall_vp_apf_over_replay", "step_vp_apf_over_diffik_qp", "step_vp_apf_plus_over_vp_apf",
+                            "plan_median_ms", "plan_p99_ms"})
+        planning = r["planning"]
+        self.assertEqual(planning["all"]["n"], 2 * 2 * 2)  # 2 tasks × crossing, conflicting × seeds 0, 1
+        self.assertEqual(r["targets"]["plan_p99_ms"]["value"], planning["all"]["p99_ms"])
+        self.assertLessEqual(planning["all"]["median_ms"], planning["all"]["max_ms"])
+        self.assertIn("| vp_apf_plus's first plan |", perf.markdown(r))
         for name, m in r["methods"].items():
             for stat in filter(None, (m["wall_time_s"], m["step_median_us"], m["step_p99_us"])):
                 self.assertEqual(len(stat["runs"]), 2, name)
