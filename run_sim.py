@@ -490,6 +490,8 @@ def run_lcm_cli(args, role: str) -> int:
                                     lead=2 * lcm_robot.STATUS_LEAD, after=lcm_robot.PUBLISH_DELAY)
     except KeyboardInterrupt:
         stopped = True
+    if hasattr(part, "law") and hasattr(part.law, "close_worker"):
+        part.law.close_worker()  # vp_apf_plus's planner process
     root = simulator.get_context()
     lateness = monitor.summary(root)
     lost = meter.lost(sc.control_period if role == "driver" else sc.lcm.status_period)

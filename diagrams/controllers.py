@@ -126,8 +126,16 @@ def log_controller_outputs(builder, station: DualArmStation, outputs: dict, peri
             station.loggers[key] = LogVectorOutput(outputs[port], builder, period)
 
 
-def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: bool = False):
-    """The LeafSystem of an avoiding or trajectory method (the laws bind the station's geometry when built)."""
+def planner_worker_wanted(scenario: Scenario) -> bool:
+    """Whether vp_apf_plus's plans are made in a worker process (`systems.planner_worker`): where the
+    wall clock paces the run, so that no update waits for a plan."""
+    return scenario.simulator_config.target_realtime_rate > 0.0
+
+
+def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: bool = False,
+              planner_worker: bool | None = None):
+    """The LeafSystem of an avoiding or trajectory method (the laws bind the station's geometry when
+    built); `planner_worker`: vp_apf_plus plans in a worker process (None: `planner_worker_wanted`)."""
     goals = np.array([scenario.goal_left, scenario.goal_right])
     inspector = station.scene_graph.model_inspector()
     if scenario.method == "quintic":
@@ -153,7 +161,12 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: 
             checker, arms = make_collision_checker(scenario)
             planner = DualArmPlanner(checker=checker, arms=arms, safety_distance=scenario.safety_distance,
                                      margin=P.plan_margin, joint_margin=P.limit_band, ik_iterations=P.ik_iterations)
-            law = VpApfPlusController(**common, seed=scenario.seed, planner=planner)
+            worker = None
+            if planner_worker if planner_worker is not None else planner_worker_wanted(scenario):
+                from pydrake.common.yaml import yaml_dump_typed
+                from systems.planner_worker import PlannerWorker
+                worker = PlannerWorker(yaml_dump_typed(scenario))
+            law = VpApfPlusController(**common, seed=scenario.seed, planner=planner, planner_worker=worker)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")
     return law

@@ -306,7 +306,7 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
     builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
     model = DualArmStation(diagram=None, plant=plant, scene_graph=scene_graph, arms=arms, q0=q0,
                            pid_inertia=np.zeros(nv), pid_gain_scale={})
-    law = builder.AddNamedSystem(scenario.method, _make_law(model, scenario, goal_q=None))
+    law = builder.AddNamedSystem(scenario.method, _make_law(model, scenario, goal_q=None, planner_worker=True))
     law.compile_kernels()
     builder.Connect(statuses.GetOutputPort("estimated_state"), law.GetInputPort("estimated_state"))
     builder.Connect(scene_graph.get_query_output_port(), law.GetInputPort("query_object"))
@@ -338,7 +338,8 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
 def control_metrics(controller: LcmController, root_context, scenario: Scenario) -> dict:
     """What the controller can tell of the run from the statuses it received: the least clearance
     (SceneGraph's, on the received state), each arm's final goal error, whether and when it reached,
-    the statuses received, lost and refused, and how long it held."""
+    the statuses received, lost and refused, how long it held, and what the law reports of itself
+    (vp_apf_plus: its planner's, `VpApfPlusController.summary`)."""
     t = controller.loggers["state"].FindLog(root_context).sample_times()
     x = controller.loggers["state"].FindLog(root_context).data()
     d = controller.loggers["min_distance"].FindLog(root_context).data()[0]
@@ -362,7 +363,8 @@ def control_metrics(controller: LcmController, root_context, scenario: Scenario)
             "safety_distance_m": scenario.safety_distance,
             "goal_error_m": {n: round(e[-1], 6) for n, e in err.items()}, "reached": reached,
             "time_to_goal_s": time_to_goal, "statuses": controller.statuses.counts(root_context),
-            "held_s": round(float((~seen).sum() * scenario.control_period), 3)}
+            "held_s": round(float((~seen).sum() * scenario.control_period), 3),
+            **(controller.law.summary(root_context) if hasattr(controller.law, "summary") else {})}
 
 
 class MessageMeter:

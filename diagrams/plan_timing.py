@@ -49,7 +49,7 @@ def plan_times(robot: str | None = None, per_family: int = 10, ompl: bool = Fals
             law = _law_of(sim)
             q0, goals = sim.station.q0, np.array([scenario.goal_left, scenario.goal_right])
             t0 = time.perf_counter()
-            law.first_plan(q0, goals)
+            law.make_plan(q0, goals)
             times[family].append((time.perf_counter() - t0) * 1e3)
             if ompl:
                 _compare_rrt(law.planner, q0, goals, rrt)

@@ -147,6 +147,8 @@ class Simulation:
             attributes = getattr(system, "__dict__", None)
             if attributes is None:
                 continue
+            if hasattr(system, "close_worker"):  # vp_apf_plus's planner process
+                system.close_worker()
             release_ref_cycle_peers(system)
             if not type(system).__module__.startswith("pydrake"):  # ours: a Python LeafSystem
                 attributes.clear()

@@ -39,6 +39,10 @@ start: the leader (`leader`: auto = the arm nearer its goal) reaches, the follow
 posture nearest its goal. Plans are asked for in an initialization event and in a 10 Hz supervisory
 unrestricted update; a plan takes over `plan_latency` later (`budget`: plan_budget_s after it was
 asked for, at the first update from then on), and until then the law goes on with the plan it has.
+With a `PlannerWorker` (where the wall clock matters: `--realtime`, `control` over LCM) the plan is
+made in the worker's process instead, and the supervisory event collects it: a plan asked for at t
+takes over at the first tick at or after both its answer and t + plan_budget_s (`budget`), or at the
+first tick after its answer; no update waits for it.
 Goals are read at every update: a move within replan_distance of the plan's goal shifts the plan's
 end-effector path at once (in the kernel); a farther one asks for a new plan. The current and the
 pending plan live in the Context (abstract state), as do the progress s, the watchdog's timer, the
@@ -57,9 +61,9 @@ from pydrake.common.value import AbstractValue
 
 from systems.apf_params import VpApfPlusParams
 from systems.kernels.layout import VpApfPlusRecord
-from systems.kernels.vp_apf_plus import (ARRIVAL, CLOSE, FLAG, GOALS, MEMORY, OVER_BUDGET, PLANNING_TIME,  # noqa: F401
-                                         REPLANS, SPEED, TAKEN, TIMER, VP_APF_PLUS, WORST_PLAN, YIELD_T0, YIELDED,
-                                         YIELDING, S, pack_plan)
+from systems.kernels.vp_apf_plus import (ARRIVAL, ASKED_AT, CLOSE, FLAG, GOALS, MEMORY, OVER_BUDGET,  # noqa: F401
+                                         PLANNING_TIME, REPLANS, REQUEST, SPEED, TAKEN, TIMER, VP_APF_PLUS,
+                                         WORST_PLAN, YIELD_T0, YIELDED, YIELDING, S, pack_plan)
 from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
@@ -95,17 +99,19 @@ class Plan:
 class VpApfPlusController(VpApfController):
     """See module docstring.
 
-    Args: as `VpApfController`, plus `planner`, a `DualArmPlanner` of the same robot (its own plant).
+    Args: as `VpApfController`, plus `planner`, a `DualArmPlanner` of the same robot (its own plant),
+    and `planner_worker`, a `systems.planner_worker.PlannerWorker` of the same law that makes the plans
+    in its own process (None: they are made in the events that ask for them).
     """
 
     def __init__(self, *, plant, arms, goals, safety_distance, control_period, goal_tolerance, q0,
                  params: VpApfPlusParams, seed: int = 0, planner=None, inspector, goals_input: bool = False,
-                 diagram=None, scene_graph=None):
+                 diagram=None, scene_graph=None, planner_worker=None):
         params.validate()
         n_rows = 2 + sum(len(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
                          for a in arms for b in a.body_indices)
         memory = np.zeros(MEMORY + 3 * n_rows * n_rows)  # plan_status: the progress, the watchdog, the axes
-        memory[[YIELDING, YIELDED]] = -1.0
+        memory[[YIELDING, YIELDED, REQUEST]] = -1.0
         memory[ARRIVAL] = math.inf
         memory[GOALS:GOALS + 6] = np.asarray(goals, dtype=float).ravel()
         super().__init__(plant=plant, arms=arms, goals=goals, safety_distance=safety_distance,
@@ -119,6 +125,7 @@ class VpApfPlusController(VpApfController):
                                                 for r in range(2, len(mask))], dtype=bool)
         self._P = params
         self._planner = planner
+        self._worker = planner_worker
         if planner is not None and self.serial_chains is not None:  # plan on the law's own capsules
             planner.use_compiled_geometry(self.serial_chains, self._mask)
         self._q0 = np.asarray(q0, dtype=float)
@@ -194,8 +201,10 @@ class VpApfPlusController(VpApfController):
         err = np.linalg.norm(self._ee_positions(q) - goals, axis=1)
         return int(err[1] < err[0])  # the arm nearer its goal leads (left on a tie)
 
-    def _make_plan(self, q, goals, attempt: int, yield_leader: int | None = None) -> Plan:
-        """The goal posture and the path from q (deterministic in (seed, attempt))."""
+    def make_plan(self, q, goals, attempt: int = 0, yield_leader: int | None = None) -> Plan:
+        """The goal posture and the path from q to `goals` (deterministic in (seed, attempt)); with
+        `yield_leader`, the yield that leader's goal asks for. What the law's events ask for (attempt 0:
+        its initialization's), and what a `PlannerWorker` answers."""
         P, planner = self._P, self._planner
         goals = np.asarray(goals, dtype=float)
         if not self._plans():
@@ -246,11 +255,6 @@ class VpApfPlusController(VpApfController):
         path = planner.path(q, q_goal, rng, margin=P.plan_margin if yielding >= 0 else margin) if P.plan else None
         return self._planned(path, q, q_goal, goals, yielding, conflict)
 
-    def first_plan(self, q, goals) -> Plan:
-        """The plan this law's initialization asks for with the arms at q and these goals (the
-        planner's speed benchmark, `diagrams.plan_timing`)."""
-        return self._make_plan(np.asarray(q, dtype=float), np.asarray(goals, dtype=float), attempt=0)
-
     @property
     def planner(self):
         """The `DualArmPlanner` this law plans with (None: none)."""
@@ -268,7 +272,7 @@ class VpApfPlusController(VpApfController):
     def _initialize(self, context, state):
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         mem[:] = 0.0
-        mem[YIELDING] = mem[YIELDED] = -1.0
+        mem[YIELDING] = mem[YIELDED] = mem[REQUEST] = -1.0
         mem[ARRIVAL] = math.inf
         goals = self._goals_now(context)
         mem[GOALS:GOALS + 6] = goals.ravel()  # the goals' speed starts at zero
@@ -279,14 +283,17 @@ class VpApfPlusController(VpApfController):
 
     def _request(self, state, mem, q, goals, t, attempt, yield_leader=None) -> None:
         """Make a plan from q to `goals` and hand it over `plan_latency` later: at once (`instant`),
-        or as the pending plan that takes over at ARRIVAL (`_step_inputs`, `_supervise`)."""
+        or as the pending plan that takes over at ARRIVAL (`_step_inputs`, `_supervise`); with a
+        worker, ask it (`_collect` takes its answer)."""
         P = self._P
+        if self._worker is not None and self._plans():
+            mem[REQUEST] = self._worker.submit(q, goals, attempt, yield_leader)
+            mem[ASKED_AT] = t
+            return
         t0 = time.perf_counter()
-        plan = self._make_plan(q, goals, attempt=attempt, yield_leader=yield_leader)
+        plan = self.make_plan(q, goals, attempt=attempt, yield_leader=yield_leader)
         wall = time.perf_counter() - t0
-        mem[PLANNING_TIME] += wall
-        mem[WORST_PLAN] = max(mem[WORST_PLAN], wall)
-        mem[OVER_BUDGET] += wall > P.plan_budget_s
+        self._charge(mem, wall)
         if P.plan_latency == "instant" or not self._plans():  # nothing planned: nothing to wait for
             state.get_mutable_abstract_state(self._plan_index).set_value(plan)
             self._take_over(mem, plan, t, q)
@@ -294,6 +301,29 @@ class VpApfPlusController(VpApfController):
         latency = P.plan_budget_s if P.plan_latency == "budget" else self._dt * math.ceil(wall / self._dt)
         state.get_mutable_abstract_state(self._pending_index).set_value(plan)
         mem[ARRIVAL] = t + latency
+
+    def _charge(self, mem, wall: float) -> None:
+        """A plan's wall time [s] in the run's totals."""
+        mem[PLANNING_TIME] += wall
+        mem[WORST_PLAN] = max(mem[WORST_PLAN], wall)
+        mem[OVER_BUDGET] += wall > self._P.plan_budget_s
+
+    def _collect(self, state, mem, t: float) -> None:
+        """The worker's answer to the request waited for, if it has come: the pending plan, taking over
+        at t, or at the budget's end where that is later (`budget`)."""
+        answer = self._worker.answer(int(mem[REQUEST]))
+        if answer is None:
+            return
+        plan, wall = answer
+        self._charge(mem, wall)
+        state.get_mutable_abstract_state(self._pending_index).set_value(plan)
+        mem[REQUEST] = -1.0
+        mem[ARRIVAL] = max(t, mem[ASKED_AT] + self._P.plan_budget_s) if self._P.plan_latency == "budget" else t
+
+    def close_worker(self) -> None:
+        """End the planner worker's process, if any (`Simulation.close`)."""
+        if self._worker is not None:
+            self._worker.close()
 
     @staticmethod
     def _take_over(mem, plan: Plan, t: float, q) -> None:
@@ -317,7 +347,9 @@ class VpApfPlusController(VpApfController):
         P = self._P
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         t = context.get_time()
-        pending = context.get_abstract_state(self._pending_index).get_value()
+        if mem[REQUEST] >= 0.0:
+            self._collect(state, mem, t)
+        pending = state.get_abstract_state(self._pending_index).get_value()
         if mem[TAKEN] > 0.0 or self._arrived(mem, t):
             if mem[TAKEN] == 0.0:
                 self._take_over(mem, pending, t, self._state_port.Eval(context)[:self._nq])
@@ -326,7 +358,7 @@ class VpApfPlusController(VpApfController):
             plan = pending
         else:
             plan = context.get_abstract_state(self._plan_index).get_value()
-        if mem[ARRIVAL] < math.inf:
+        if mem[ARRIVAL] < math.inf or mem[REQUEST] >= 0.0:
             return  # a plan is being made
         goals = self._goals_now(context)
         q = self._state_port.Eval(context)[:self._nq]
@@ -377,11 +409,12 @@ class VpApfPlusController(VpApfController):
 
     def summary(self, root_context) -> dict:
         """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
-        kind of the last plan and the plans' wall time (s)."""
+        kind of the last plan, the plans' wall time (s) and whether a worker process made them."""
         ctx = self.GetMyContextFromRoot(root_context)
         mem = ctx.get_discrete_state(self._state_index).get_value()[self._memory]
         yielded = int(mem[YIELDED])
         return {"yielded": None if yielded < 0 else self._arms[yielded].name, "replans": int(mem[REPLANS]),
                 "plan": self.plan(ctx).kind, "planning_time_s": round(float(mem[PLANNING_TIME]), 4),
-                "plan_latency": self._P.plan_latency, "plans_over_budget": int(mem[OVER_BUDGET]),
+                "plan_latency": self._P.plan_latency, "planner_worker": self._worker is not None,
+                "plans_over_budget": int(mem[OVER_BUDGET]),
                 "longest_plan_s": round(float(mem[WORST_PLAN]), 4)}

@@ -141,8 +141,11 @@ def loopback_route() -> str | None:
 
 
 def start(role, *args, duration):
+    """`run_sim.py ROLE crossing`, in a process group of its own (a terminal's Ctrl-C reaches the group:
+    the controller and its planner worker)."""
     return subprocess.Popen([sys.executable, str(ROOT / "run_sim.py"), role, "crossing", "--duration", str(duration),
-                             *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            process_group=0)
 
 
 class TestTwoProcesses(unittest.TestCase):
@@ -178,21 +181,24 @@ class TestTwoProcesses(unittest.TestCase):
 
     @pytest.mark.slow
     def test_ctrl_c_stops_both_with_one_line_and_their_json(self):
-        """SIGINT (Ctrl-C) to each process mid-run: exit 130, the summary says so, no traceback, and
-        the JSON is written."""
+        """SIGINT (Ctrl-C) to each process group mid-run (the controller runs vp_apf_plus, whose planner
+        worker is in its group): exit 130, the summary says so, no traceback, and the JSON is
+        written."""
         with tempfile.TemporaryDirectory() as d:
             out, out_driver = Path(d) / "control.json", Path(d) / "driver.json"
             driver = start("driver", "--json", str(out_driver), duration=60)
-            control = start("control", "--method", "vp_apf", "--json", str(out), duration=60)
-            time.sleep(8.0)  # past the imports and the law's compile check: inside the run
+            control = start("control", "--method", "vp_apf_plus", "--json", str(out), duration=60)
+            time.sleep(12.0)  # past the imports, the worker's start and the law's compile check: inside the run
             for p in (control, driver):
-                p.send_signal(signal.SIGINT)
+                os.killpg(p.pid, signal.SIGINT)
             results = [p.communicate(timeout=60) for p in (control, driver)]
             for p, (stdout, stderr) in zip((control, driver), results):
                 self.assertEqual(p.returncode, 130, stderr)
                 self.assertIn("stopped by Ctrl-C", stdout)
                 self.assertNotIn("Traceback", stderr)
-            self.assertTrue(json.loads(out.read_text())["stopped"])
+            m = json.loads(out.read_text())
+            self.assertTrue(m["stopped"])
+            self.assertTrue(m["planner_worker"])
             self.assertTrue(json.loads(out_driver.read_text())["stopped"])
 
 

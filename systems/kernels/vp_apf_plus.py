@@ -21,9 +21,11 @@ from systems.kernels.linalg import add_damped_pinv, dot, dot_n, mat_mat_into, ma
 # Written by the planning events, never here: PLANNING_TIME (the plans' wall time so far, s), ARRIVAL
 # (when the plan being made takes over, s; inf: none pending), TAKEN (1 from that update until the
 # next supervisory event installs it), OVER_BUDGET (plans whose wall time exceeded plan_budget_s),
-# WORST_PLAN (the longest plan's wall time, s). GOALS: the goals of the last update (6, for their speed).
+# WORST_PLAN (the longest plan's wall time, s), REQUEST (the planner worker's request being waited for,
+# −1: none) and ASKED_AT (when it was asked for, s). GOALS: the goals of the last update (6, for their
+# speed).
 (S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME, ARRIVAL, TAKEN, OVER_BUDGET,
- WORST_PLAN, GOALS) = range(15)
+ WORST_PLAN, REQUEST, ASKED_AT, GOALS) = range(17)
 MEMORY = GOALS + 6
 
 
