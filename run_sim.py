@@ -6,6 +6,7 @@ Usage:
   python run_sim.py compare [SCENARIO] [--scenario-file PATH] [--duration S] [--seed N] [--json PATH]
                     [--plots DIR] [--record DIR]
   python run_sim.py bench [--n N] [--seed S] [--workers K] [--methods ...] [--set BLOCK.FIELD=VALUE]
+                          [--families F ...] [--realtime]
                           [--grid BLOCK.FIELD=V1,V2,...] [--dask local|ADDRESS] [--duration S]
                           [--json PATH] [--plots DIR] [--resume]
   python run_sim.py perf [--repeat R] [--robot R] [--plans N] [--ompl] [--json PATH]
@@ -92,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--robot", metavar="NAME|FILE", help="a built-in robot (run_sim.py list), a robot file, or model "
                        "directives / URDF of both arms; tasks are sampled from its own workspace (default: the paper's pair)")
     bench.add_argument("--seed", type=int, default=0, help="seed of the task sampler (default 0): the same seed, the same tasks")
-    bench.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
+    bench.add_argument("--workers", type=int, help="worker processes (default: cores; 1 with --realtime)")
     bench.add_argument("--methods", nargs="+", default=list(BENCH_METHODS), choices=list(BENCH_METHODS),
                        help="the methods run on every task (default: all of them)")
     bench.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
@@ -108,6 +109,11 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--dask", metavar="ADDRESS",
                        help="run the tasks on a Dask cluster: a scheduler address (tcp://HOST:8786) or `local` "
                             "(a LocalCluster of --workers processes)")
+    bench.add_argument("--realtime", action="store_true",
+                       help="pace every run at real-time rate 1 (vp_apf_plus plans in its worker process) and count "
+                            "the control periods that start late")
+    bench.add_argument("--families", nargs="+", choices=("free", "crossing", "conflicting"),
+                       default=["free", "crossing", "conflicting"], help="the task families to run (default: all)")
     bench.add_argument("--resume", action="store_true",
                        help="skip the tasks already in the tasks file (next to --json, or out/bench.tasks.jsonl)")
 
@@ -380,6 +386,8 @@ def _robot_option(ref: str | None) -> str | None:
 
 def run_bench_cli(args) -> int:
     from diagrams import bench
+    if args.workers is None:  # a paced run and its planner worker take a core each
+        args.workers = 1 if args.realtime else (os.cpu_count() or 1)
     if args.n < 1 or args.workers < 1:
         raise ScenarioError("--n and --workers must be at least 1")
     if args.seed < 0:
@@ -403,14 +411,16 @@ def run_bench_cli(args) -> int:
     _writable(tasks_file, "the tasks file")
     try:  # a tasks file it must not touch: refused before anything is compiled
         bench.finished_tasks(tasks_file, args.resume, bench.bench_header(args.seed, args.methods, args.duration,
-                                                                          settings, grid, robot))
+                                                                          settings, grid, robot, args.realtime,
+                                                                          tuple(args.families)))
     except bench.ResumeError as e:
         raise ScenarioError(str(e)) from None
     from diagrams.compile_kernels import ensure_compiled
     ensure_compiled()  # once here, not in each worker; the runs' wall times hold no compile
     try:
         result = bench.run_bench(args.n, args.seed, args.workers, args.methods, args.duration, settings=settings,
-                                 tasks_file=tasks_file, resume=args.resume, grid=grid, dask=args.dask, robot=robot)
+                                 tasks_file=tasks_file, resume=args.resume, grid=grid, dask=args.dask, robot=robot,
+                                 realtime=args.realtime, families=tuple(args.families))
     except (bench.ResumeError, bench.DaskUnavailable) as e:
         raise ScenarioError(str(e)) from None
     except KeyboardInterrupt:

@@ -268,7 +268,10 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "plans_over_budget": metrics.get("plans_over_budget"), "longest_plan_s": metrics.get("longest_plan_s"),
             "backend": metrics.get("backend"),
             "pid_unstable": metrics["pid_unstable"],
-            "goal_error_m": metrics["goal_error_m"]}
+            "goal_error_m": metrics["goal_error_m"],
+            **({"missed_control_periods": metrics["missed_control_periods"],
+                "worst_lateness_s": metrics["worst_lateness_s"], "planner_worker": metrics.get("planner_worker")}
+               if metrics.get("realtime_rate") else {})}
 
 
 _SAMPLERS = {}
@@ -354,8 +357,10 @@ def run_task(job) -> list[dict]:
     # A worker prints no Drake warning: the table counts what they report (errors, QP fails), and
     # bench's output is the table (the "QP failed" warning is filtered in every process, diffik_qp.py).
     logging.getLogger("drake").setLevel(logging.ERROR)
-    seed, family, index, methods, duration, settings, robot = job
+    seed, family, index, methods, duration, settings, robot, realtime = job
     base = apply_settings(bench_base(robot, duration), settings)
+    if realtime:  # paced by the wall clock; vp_apf_plus plans in its worker process
+        base.simulator_config.target_realtime_rate = 1.0
     try:
         if robot not in _SAMPLERS:  # one per robot and worker process, built once
             _SAMPLERS[robot] = _Sampler(base)
@@ -428,6 +433,13 @@ def summarize(records: list[dict], methods) -> dict:
                 "plans_over_budget": (sum(r.get("plans_over_budget") or 0 for r in rs)
                                       if any(r.get("plans_over_budget") is not None for r in rs) else None),
                 "longest_plan_s": _dist(r.get("longest_plan_s") for r in rs),
+                # paced runs (`--realtime`): control periods started late, and the runs with any
+                "missed_control_periods": (sum(r["missed_control_periods"] for r in rs)
+                                           if any("missed_control_periods" in r for r in rs) else None),
+                "late_run_rate": (sum(r.get("missed_control_periods", 0) > 0 for r in rs) / n
+                                  if any("missed_control_periods" in r for r in rs) else None),
+                "worst_lateness_s": (max(r["worst_lateness_s"] for r in rs)
+                                     if any("missed_control_periods" in r for r in rs) else None),
             }
     return out
 
@@ -487,12 +499,17 @@ class DaskUnavailable(ValueError):
     """--dask without Dask's distributed package, or with a scheduler that cannot be reached."""
 
 
-def bench_header(seed, methods, duration, settings, grid=(), robot=None) -> dict:
+def bench_header(seed, methods, duration, settings, grid=(), robot=None, realtime: bool = False,
+                 families=FAMILIES) -> dict:
     """The header line of a benchmark's tasks file (what `--resume` must match)."""
     h = {"seed": seed, "methods": list(methods), "duration_s": duration,
          "settings": [f"{b}.{k}={v}" for b, k, v in settings]}
     if robot is not None:
         h["robot"] = robot
+    if realtime:
+        h["realtime"] = True
+    if tuple(families) != FAMILIES:
+        h["families"] = list(families)
     if grid:
         h["grid"] = [f"{b}.{k}=" + ",".join(str(v) for v in vs) for b, k, vs in grid]
     return {"bench": h}
@@ -629,18 +646,20 @@ def finished_tasks(tasks_file, resume: bool, header: dict) -> dict:
 
 
 def run_bench(n: int, seed: int, workers: int, methods, duration: float, progress=True, settings=(),
-              tasks_file=None, resume: bool = False, grid=(), dask: str | None = None, robot: str | None = None) -> dict:
-    """Every method on n tasks per family, for every grid combination (`combinations`). Each finished
-    task is appended to `tasks_file` (one JSON line, after a header line naming the benchmark) as it
-    completes; with `resume`, the tasks already there are not run again. The result does not depend on
-    workers, the executor (`dask`) or resumes (timings and memory aside)."""
-    header = bench_header(seed, methods, duration, settings, grid, robot)
+              tasks_file=None, resume: bool = False, grid=(), dask: str | None = None, robot: str | None = None,
+              realtime: bool = False, families=FAMILIES) -> dict:
+    """Every method on n tasks of each of `families`, for every grid combination (`combinations`). Each
+    finished task is appended to `tasks_file` (one JSON line, after a header line naming the
+    benchmark) as it completes; with `resume`, the tasks already there are not run again. The result
+    does not depend on workers, the executor (`dask`) or resumes (timings and memory aside); with
+    `realtime` every run is paced at real-time rate 1 (its late control periods in its record)."""
+    header = bench_header(seed, methods, duration, settings, grid, robot, realtime, families)
     combos = combinations(settings, grid)
     done = finished_tasks(tasks_file, resume, header)
-    keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in FAMILIES for i in range(n)]
+    keys = [(c, FAMILIES.index(fam), i) for c in range(len(combos)) for fam in families for i in range(n)]
     kept = dict(done)  # the file keeps every task it had, also those beyond this n
     done = {k: done[k] for k in keys if k in done}
-    items = [(c, (seed, FAMILIES[f], i, tuple(methods), duration, combos[c], robot))
+    items = [(c, (seed, FAMILIES[f], i, tuple(methods), duration, combos[c], robot, realtime))
              for c, f, i in keys if (c, f, i) not in done]
     results = dict(done)
     from diagrams.progress import progress as bar
@@ -710,11 +729,23 @@ def _rows(methods: dict) -> list[str]:
     return lines
 
 
+def _realtime_lines(methods: dict) -> list[str]:
+    """Under `--realtime`: each method's late control periods per family."""
+    lines = []
+    for m, fams in methods.items():
+        for fam, st in fams.items():
+            if st.get("missed_control_periods") is not None:
+                lines.append(f"real time, {m}, {fam}: {st['missed_control_periods']} control periods started late "
+                             f"in {st['late_run_rate'] * st['n']:.0f} of {st['n']} runs "
+                             f"(worst {st['worst_lateness_s'] * 1e3:.1f} ms)")
+    return [""] + lines if lines else []
+
+
 def markdown(summary: dict) -> str:
     """The summary table; with a grid, one row group per combination (a bold row naming its values)."""
     lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
     if "grid" not in summary:
-        return "\n".join(lines + _rows(summary["methods"])) + "\n"
+        return "\n".join(lines + _rows(summary["methods"]) + _realtime_lines(summary["methods"])) + "\n"
     for block in summary["grid"]["combinations"]:
         name = ", ".join(f"{k} = {v}" for k, v in block["values"].items())
         lines.append(f"| **{name}** |" + " |" * (len(_COLUMNS) - 1))

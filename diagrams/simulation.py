@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 import time
@@ -97,12 +98,19 @@ class Simulation:
         if self.visualizer is not None:
             self.visualizer.StartRecording(False)
         with _quiet_c_stdout():
+            paced = self.scenario.simulator_config.target_realtime_rate > 0.0
+            if paced:  # what exists now is never collected during the run: no collector pause on its clock
+                gc.collect()
+                gc.freeze()
             try:
                 self.simulator.Initialize()
                 t0 = time.perf_counter()
                 self.simulator.AdvanceTo(duration)
             except RuntimeError as e:
                 raise SimulationError(self._failure(e)) from None
+            finally:
+                if paced:
+                    gc.unfreeze()
             wall = time.perf_counter() - t0
         if self.visualizer is not None:
             self.visualizer.StopRecording()

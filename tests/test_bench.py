@@ -142,6 +142,28 @@ class TestBenchRun(unittest.TestCase):
         self.assertEqual(strip(out[1]), strip(out[2]))
 
 
+class TestRealtimeBench(unittest.TestCase):
+    @pytest.mark.slow
+    def test_a_paced_bench_counts_late_periods_and_moves_as_the_simulation(self):
+        """`bench --realtime --families crossing`: every record says how late its updates started and
+        that vp_apf_plus planned in its worker; the outcome equals the simulation's on the same task."""
+        args = dict(n=1, seed=0, workers=1, methods=("vp_apf_plus",), duration=3.0, progress=False,
+                    families=("crossing",))
+        paced = bench.run_bench(**args, realtime=True)
+        simulated = bench.run_bench(**args)
+        self.assertEqual(len(paced["tasks"]), 1)
+        r, s = paced["tasks"][0], simulated["tasks"][0]
+        self.assertIsInstance(r["missed_control_periods"], int)
+        self.assertTrue(r["planner_worker"])
+        self.assertNotIn("missed_control_periods", s)
+        self.assertEqual(set(paced["methods"]["vp_apf_plus"]), {"crossing"})
+        self.assertIsNotNone(paced["methods"]["vp_apf_plus"]["crossing"]["missed_control_periods"])
+        self.assertIn("control periods started late", bench.markdown(paced))
+        if r["plans_over_budget"] == 0:  # every plan back within its budget: the same run
+            for key in ("collided", "safety_violated", "reached", "min_distance_m", "time_to_goal_s"):
+                self.assertEqual(r[key], s[key], key)
+
+
 def strip(d):
     """A bench JSON without its measurements (timings, what counts them, memory), executor and resume
     count: everything else must match whatever ran it."""
@@ -343,6 +365,6 @@ class TestFailedRuns(unittest.TestCase):
     def test_run_task_records_the_error(self):
         from unittest import mock
         with mock.patch("diagrams.simulation.build_simulation", side_effect=RuntimeError("FCL failed\nmore")):
-            out = bench.run_task((3, "free", 0, ("quintic", "t_apf"), 0.1, (), None))
+            out = bench.run_task((3, "free", 0, ("quintic", "t_apf"), 0.1, (), None, False))
         self.assertEqual([r["method"] for r in out], ["quintic", "t_apf"])
         self.assertEqual(out[0]["error"], "RuntimeError: FCL failed")
