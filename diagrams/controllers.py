@@ -164,8 +164,11 @@ def _make_law(station: DualArmStation, scenario: Scenario, goal_q, goals_input: 
             worker = None
             if planner_worker if planner_worker is not None else planner_worker_wanted(scenario):
                 from pydrake.common.yaml import yaml_dump_typed
-                from systems.planner_worker import PlannerWorker
-                worker = PlannerWorker(yaml_dump_typed(scenario))
+                from systems.planner_worker import PlannerWorker, PlannerWorkerError
+                try:
+                    worker = PlannerWorker(yaml_dump_typed(scenario))
+                except PlannerWorkerError as e:
+                    raise ScenarioError(str(e)) from None
             law = VpApfPlusController(**common, seed=scenario.seed, planner=planner, planner_worker=worker)
     else:
         raise ScenarioError(f"unknown method {scenario.method!r}")

@@ -11,8 +11,9 @@ collision-free joint-space path to it, with Drake's own tools.
     right first), then a bidirectional RRT (RRT-Connect, Kuffner & LaValle 2000) with shortcutting;
     every edge is checked by Drake's `SceneGraphCollisionChecker` with the robot–robot padding
     d + margin, so every configuration of the path keeps the arms that far apart (up to the
-    checker's interpolation step). The RRT is the one piece written here: pydrake has no sampling
-    planner.
+    checker's interpolation step). The RRT and its shortcutting (greedy, then random partial
+    shortcuts) are the pieces written here: pydrake has no sampling planner, and OMPL's RRT-Connect
+    (`perf --ompl`) is not seeded from Python (no run could be repeated).
 
 Where the law runs on the compiled path (`use_compiled_geometry`: its serial chains and capsules), the
 postures are solved by `systems.kernels.posture.goal_posture` (the same constraints, a prioritised
@@ -36,6 +37,7 @@ from pydrake.solvers import SnoptSolver, Solve
 from systems.kernels import posture as posture_kernels
 
 POSTURE_ITERATIONS = 200  # the compiled posture solve's iterations (each about 10–30 µs)
+SHORTCUT_TRIES = 60  # random partial shortcuts of an RRT path
 
 
 class DualArmPlanner:
@@ -256,7 +258,9 @@ class DualArmPlanner:
             if all((edge if i == 0 else self.edge_free)(a, b) for i, (a, b) in enumerate(zip(c[:-1], c[1:]))):
                 return np.array(c)
         path = self._rrt_connect(q_start, q_goal, rng, max_iterations, step, edge)
-        return None if path is None else self._shortcut(path, edge)
+        if path is None:
+            return None
+        return self._shortcut(self._random_shortcuts(self._shortcut(path, edge), rng), edge)
 
     def _edge_from_inside(self, q_start):
         d0 = self.distance(q_start)
@@ -324,6 +328,29 @@ class DualArmPlanner:
                     return np.array(branch(0, ia)[::-1] + branch(1, ib)[1:])
             a = 1 - a
         return None
+
+    def _random_shortcuts(self, path, rng, tries: int = SHORTCUT_TRIES):
+        """Random partial shortcuts (Geraerts & Overmars 2007): two points drawn along the path (by its
+        joint-space length), the stretch between them replaced by the straight edge wherever that edge
+        and the two part-edges to it keep the padding; the first edge (from a start that may be inside
+        the padding) is kept."""
+        path = [np.asarray(q, dtype=float) for q in path]
+        for _ in range(tries):
+            if len(path) < 3:
+                break
+            lengths = np.linalg.norm(np.diff(np.array(path), axis=0), axis=1)
+            cum = np.r_[0.0, np.cumsum(lengths)]
+            a, b = np.sort(rng.uniform(cum[1], cum[-1], size=2))  # beyond the first waypoint
+            i, j = int(np.searchsorted(cum, a, side="right")) - 1, int(np.searchsorted(cum, b, side="right")) - 1
+            j = min(j, len(path) - 2)
+            if j <= i:
+                continue
+            qa = path[i] + (a - cum[i]) / max(lengths[i], 1e-12) * (path[i + 1] - path[i])
+            qb = path[j] + (b - cum[j]) / max(lengths[j], 1e-12) * (path[j + 1] - path[j])
+            # The two part-edges too: the checker samples them at other points than their whole edges.
+            if self.edge_free(qa, qb) and self.edge_free(path[i], qa) and self.edge_free(qb, path[j + 1]):
+                path = path[:i + 1] + [qa, qb] + path[j + 1:]
+        return np.array(path)
 
     def _shortcut(self, path, start_edge):
         """Greedy shortcutting: from each kept waypoint, jump to the farthest one it sees directly."""

@@ -48,6 +48,18 @@ class TestPlanner(unittest.TestCase):
         self.assertLessEqual(len(short), len(path))
         self.assertTrue(all(P.edge_free(a, b) for a, b in zip(short[:-1], short[1:])))
 
+    def test_random_shortcuts_shorten_and_keep_every_edge_free(self):
+        P = self.planner
+        q_goal = P.goal_configuration(self.q0, self.goals, np.random.default_rng(0))
+        path = P._rrt_connect(self.q0, q_goal, np.random.default_rng(2), 1500, 0.25, P.edge_free)
+        short = P._random_shortcuts(path, np.random.default_rng(3))
+        length = lambda w: float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum())  # noqa: E731
+        self.assertLessEqual(length(short), length(path) + 1e-9)
+        np.testing.assert_array_equal(short[0], path[0])
+        np.testing.assert_array_equal(short[1], path[1])  # the first edge is kept
+        np.testing.assert_array_equal(short[-1], path[-1])
+        self.assertTrue(all(P.edge_free(a, b) for a, b in zip(short[:-1], short[1:])))
+
     def test_same_rng_same_path(self):
         P = self.planner
         q_goal = P.goal_configuration(self.q0, self.goals, np.random.default_rng(0))
