@@ -194,8 +194,9 @@ class VpApfPlusParams(VpApfParams):
         critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
         limit_band: [rad], limit_gain: [1/s], the joint-limit term (null_space).
         watchdog_speed: [rad/s], watchdog_time, yield_time: [s].
-        ik_iterations: SNOPT's major iterations limit of each goal-posture IK solve (0: SNOPT's own,
-            1000). The solves that succeed take few; the ones that fail (most of them on conflicting
+        ik_iterations: SNOPT's major iterations limit of each goal-posture IK solve on the SceneGraph
+            path (the compiled path solves postures on its capsules, `systems.kernels.posture`; 0:
+            SNOPT's own, 1000). The solves that succeed take few; the ones that fail (most of them on conflicting
             goals) ran to the limit and were most of the planning time (bench: 10 s of one
             conflicting task's 12 s start), so they are cut at 100.
         damper_rate: γ [1/s], the velocity damper: for every repelling pair the commanded q̇ may

@@ -3,6 +3,7 @@ the conflict proof, determinism."""
 
 import unittest
 import numpy as np
+import pytest
 
 from diagrams.diffik_qp import make_collision_checker
 from diagrams.scenario import load_scenario
@@ -48,6 +49,7 @@ class TestPlanner(unittest.TestCase):
         self.assertLessEqual(len(short), len(path))
         self.assertTrue(all(P.edge_free(a, b) for a, b in zip(short[:-1], short[1:])))
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_random_shortcuts_shorten_and_keep_every_edge_free(self):
         P = self.planner
         q_goal = P.goal_configuration(self.q0, self.goals, np.random.default_rng(0))

@@ -23,6 +23,7 @@ def crossing(**changes):
 
 
 class TestPlannerWorker(unittest.TestCase):
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_the_worker_answers_the_laws_own_plan(self):
         """The first plan of `crossing`, asked of the worker and made by the law in this process: the
         same waypoints, targets and kind (both deterministic in the scenario's seed and the attempt)."""

@@ -57,6 +57,7 @@ class TestAgainstDrake(unittest.TestCase):
             q = rng.uniform(self.lo, self.hi)
             self.assertAlmostEqual(self.P.distance(q), self.D.distance(q), delta=1e-5)
 
+    @pytest.mark.slow  # 150 edges sampled 1001 times: minutes where the kernels run as Python
     def test_edges_agree_with_the_collision_checker(self):
         """Both sample an edge 0.02 apart (at different points): they agree on every edge whose least
         distance (sampled 50× finer, on the capsules whose distance is SceneGraph's, the test above) is

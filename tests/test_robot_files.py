@@ -184,6 +184,7 @@ class TestStableAtTheGoal(unittest.TestCase):
 
 
 class TestExamples(unittest.TestCase):
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_the_dh_example_runs(self):
         root = Path(__file__).resolve().parent.parent
         rc, out, err = run_main("run", "--scenario-file", str(root / "examples" / "dh_robot" / "task.yaml"),

@@ -80,6 +80,7 @@ class TestCli(unittest.TestCase):
                 with self.subTest(method):
                     self.assertEqual(runs[0], runs[1])
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_vp_apf_plus_reports_its_planning_time(self):
         import tempfile
         with tempfile.TemporaryDirectory() as d:

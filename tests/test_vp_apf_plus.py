@@ -194,6 +194,7 @@ class TestWatchdog(unittest.TestCase):
         sim.simulator.Initialize()
         return sim, law, ctx, goals
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_a_goal_moved_beyond_replan_distance_is_planned_for(self):
         """A law built with a goals port asks for a plan at the next supervisory event after a goal
         moved farther than replan_distance, and follows it plan_budget_s later."""
@@ -209,6 +210,7 @@ class TestWatchdog(unittest.TestCase):
         sim.simulator.AdvanceTo(0.41)
         np.testing.assert_array_equal(law.plan(ctx).goals, moved)
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_a_small_goal_move_is_acted_on_at_the_next_update_and_reached_without_a_replan(self):
         """A goal moved by 8 mm (within replan_distance): the next update's goal error is measured to
         the moved goal (the plan's end shifted in the kernel), and the arm reaches it (5 mm)."""
@@ -263,6 +265,7 @@ class TestPlanLatency(unittest.TestCase):
         law = sim.controller
         return sim, law, law.GetMyContextFromRoot(sim.simulator.get_context())
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_budget_the_first_plan_takes_over_after_plan_budget_s(self):
         sim, law, ctx = self.start(plan_budget_s=0.05)
         self.assertEqual(law.plan(ctx).kind, "waiting")
@@ -278,10 +281,12 @@ class TestPlanLatency(unittest.TestCase):
         self.assertEqual(law_state(law, ctx)["plan_status"][TAKEN], 0.0)
         self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_instant_the_plan_is_there_at_the_start(self):
         sim, law, ctx = self.start(plan_latency="instant")
         self.assertIn(law.plan(ctx).kind, ("straight", "arm_by_arm", "rrt"))
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_measured_the_plan_arrives_after_its_wall_time_rounded_up_to_periods(self):
         sim, law, ctx = self.start(plan_latency="measured")
         status = law_state(law, ctx)["plan_status"]
@@ -289,6 +294,7 @@ class TestPlanLatency(unittest.TestCase):
         wall = status[PLANNING_TIME]
         self.assertAlmostEqual(status[ARRIVAL], dt * np.ceil(wall / dt), delta=1e-12)
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_plans_over_the_budget_are_counted(self):
         sim = build_simulation(crossing(duration=0.3, plan_budget_s=1e-6))
         m = sim.run()
@@ -348,6 +354,7 @@ class TestRuns(unittest.TestCase):
         self.assertIsNotNone(m["yielded"])
         self.assertTrue(m["reached"]["left"] or m["reached"]["right"])
 
+    @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_leader_can_be_named(self):
         # Goals 4 cm apart in front of the robot: provably conflicting at d = 0.1, either arm can lead.
         for leader, follower in (("left", "right"), ("right", "left")):
