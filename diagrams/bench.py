@@ -408,6 +408,7 @@ def summarize(records: list[dict], methods) -> dict:
             rs = [r for r in runs if "error" not in r]  # the rates are over the runs that completed
             n = max(len(rs), 1)
             steps = [r["controller_step_us"] for r in rs if r["controller_step_us"]]
+            paced = [r for r in rs if "missed_control_periods" in r]  # `--realtime` runs
             out[m][fam] = {
                 "n": len(runs),
                 "error_rate": (len(runs) - len(rs)) / len(runs),
@@ -434,12 +435,9 @@ def summarize(records: list[dict], methods) -> dict:
                                       if any(r.get("plans_over_budget") is not None for r in rs) else None),
                 "longest_plan_s": _dist(r.get("longest_plan_s") for r in rs),
                 # paced runs (`--realtime`): control periods started late, and the runs with any
-                "missed_control_periods": (sum(r["missed_control_periods"] for r in rs)
-                                           if any("missed_control_periods" in r for r in rs) else None),
-                "late_run_rate": (sum(r.get("missed_control_periods", 0) > 0 for r in rs) / n
-                                  if any("missed_control_periods" in r for r in rs) else None),
-                "worst_lateness_s": (max(r["worst_lateness_s"] for r in rs)
-                                     if any("missed_control_periods" in r for r in rs) else None),
+                "missed_control_periods": sum(r["missed_control_periods"] for r in paced) if paced else None,
+                "late_run_rate": sum(r["missed_control_periods"] > 0 for r in paced) / n if paced else None,
+                "worst_lateness_s": max(r["worst_lateness_s"] for r in paced) if paced else None,
             }
     return out
 

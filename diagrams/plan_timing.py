@@ -59,11 +59,11 @@ def plan_times(robot: str | None = None, per_family: int = 10, ompl: bool = Fals
         out[name] = {"median_ms": round(float(np.median(ts)), 2), "p99_ms": round(float(np.percentile(ts, 99)), 2),
                      "max_ms": round(float(np.max(ts)), 2), "n": len(ts)}
     if ompl:
-        out["rrt"] = {k: (round(float(np.median(v)), 2) if isinstance(v, list) and v else v)
-                      for k, v in rrt.items()}
-        out["rrt"].update({"ours_max_ms": round(float(np.max(rrt["ours_ms"])), 2) if rrt["ours_ms"] else None,
-                           "ompl_max_ms": round(float(np.max(rrt["ompl_ms"])), 2) if rrt["ompl_ms"] else None,
-                           "tasks": len(rrt["ours_ms"])})
+        out["rrt"] = {"tasks": len(rrt["ours_ms"]), "ours_solved": rrt["ours_solved"], "ompl_solved": rrt["ompl_solved"]}
+        for name in ("ours", "ompl"):
+            ts = rrt[f"{name}_ms"]
+            out["rrt"][f"{name}_ms"] = round(float(np.median(ts)), 2) if ts else None
+            out["rrt"][f"{name}_max_ms"] = round(float(np.max(ts)), 2) if ts else None
     return out
 
 

@@ -179,10 +179,8 @@ class DualArmPlanner:
         if clearance is not None:
             ik.AddMinimumDistanceLowerBoundConstraint(clearance + 0.002, clearance + 0.05)
         prog = ik.prog()
-        if inside:
-            lo, hi = self.q_lower + self.joint_margin, self.q_upper - self.joint_margin
-            ok = lo < hi
-            prog.AddBoundingBoxConstraint(lo[ok], hi[ok], ik.q()[ok])
+        if inside:  # (where the band leaves no room, the joint limits IK already holds)
+            prog.AddBoundingBoxConstraint(*self._bounds(True), ik.q())
         prog.AddQuadraticErrorCost(0.1 * np.eye(len(q_start)), q_start, ik.q())
         if self.ik_iterations:  # deterministic, unlike a time limit
             prog.SetSolverOption(SnoptSolver.id(), "Major iterations limit", self.ik_iterations)

@@ -37,7 +37,7 @@ from systems.kernels import jit
 from systems.kernels.chain import serial_chain_geometry
 from systems.kernels.field import witness_jacobian_into
 
-ACTIVE = 0.01      # [m] a pair this close to the clearance is a row of level 1
+ACTIVE = 0.01      # [m] a pair this close to the clearance is a candidate row of level 2
 LIFT = 0.002       # [m] such a row asks for this much more than the clearance (Drake's IK: + 2 mm)
 STEP_M = 0.05      # [m] the largest end-effector correction one iteration asks for
 STEP_RAD = 0.2     # [rad] the largest joint step of one iteration (the trust radius' largest)
@@ -102,15 +102,14 @@ def _rows(q, goals, leader, clearance, chain, mask):
             b2[:] = e
     d_min = math.inf
     J_l, J_r = np.zeros((3, nv)), np.zeros((3, nv))
-    for r in range(m):
-        i = r
+    for i in range(m):
         d_min = min(d_min, g.dist[i])
         witness_jacobian_into(J_l, g.J_E, g.p_E, 0, g.p_l[i], mask[g.row_l[i]])
         witness_jacobian_into(J_r, g.J_E, g.p_E, 1, g.p_r[i], mask[g.row_r[i]])
         for j in range(nv):  # the distance's gradient: n̂ᵀ (J_l − J_r), n̂ from right to left
-            Ac[r, j] = (g.n_l[i, 0] * (J_l[0, j] - J_r[0, j]) + g.n_l[i, 1] * (J_l[1, j] - J_r[1, j])
+            Ac[i, j] = (g.n_l[i, 0] * (J_l[0, j] - J_r[0, j]) + g.n_l[i, 1] * (J_l[1, j] - J_r[1, j])
                         + g.n_l[i, 2] * (J_l[2, j] - J_r[2, j]))
-        bc[r] = min(clearance + LIFT - g.dist[i], STEP_M)
+        bc[i] = min(clearance + LIFT - g.dist[i], STEP_M)
     return A1, b1, Ac, bc, A2, b2, d_min, err
 
 
@@ -141,7 +140,7 @@ def _step(q, q_start, A1, b1, Ac, bc, A2, b2, free, active):
 
 
 @jit
-def _violation(err, leader, clearance, bc):
+def _violation(err, leader, bc):
     """How far q is from levels 1–2: the constrained end-effectors' error plus the pairs' shortfall
     below the clearance [m]."""
     v = err[0] + err[1] if leader < 0 else err[leader]
@@ -154,8 +153,9 @@ def _violation(err, leader, clearance, bc):
 def goal_posture(q_start, guess, goals, leader, clearance, q_lower, q_upper, chain, mask, tol, iterations):
     """See the module docstring. `leader`: −1 both end-effectors constrained, else that arm's only;
     `clearance` < 0: the other arm ignored. Returns (q, feasible, the follower's distance to its goal
-    (0 without a leader), the iterations used): feasible when the constrained end-effectors are within `tol` [m] of their
-    goals, every pair at least `clearance` apart and q inside its bounds."""
+    (0 without a leader), the iterations used): feasible when the constrained end-effectors are
+    within `tol` [m] of their goals and every pair at least `clearance` apart (q is always inside its
+    bounds)."""
     nv = len(q_start)
     q = np.minimum(np.maximum(guess.copy(), q_lower), q_upper)
     J_E = serial_chain_geometry(q, chain, -1.0).J_E
@@ -168,7 +168,7 @@ def goal_posture(q_start, guess, goals, leader, clearance, q_lower, q_upper, cha
             q[j] = q_start[j]
     A1, b1, Ac, bc, A2, b2, d_min, err = _rows(q, goals, leader, clearance, chain, mask)
     used, radius = 0, STEP_RAD
-    violation = _violation(err, leader, clearance, bc)
+    violation = _violation(err, leader, bc)
     best, best_at = violation, 0
     for used in range(1, iterations + 1):
         free, active = movable.copy(), bc > 0.0  # the joints not held at a bound, the pairs held apart
@@ -188,7 +188,7 @@ def goal_posture(q_start, guess, goals, leader, clearance, q_lower, q_upper, cha
             dq *= radius / largest
         q = np.minimum(np.maximum(q + dq, q_lower), q_upper)
         A1, b1, Ac, bc, A2, b2, d_min, err = _rows(q, goals, leader, clearance, chain, mask)
-        new = _violation(err, leader, clearance, bc)
+        new = _violation(err, leader, bc)
         radius = max(0.5 * radius, 1e-3) if new > violation + 1e-12 else min(1.5 * radius, STEP_RAD)
         violation = new
         if violation < 0.999 * best:
