@@ -63,7 +63,8 @@ from systems.apf_params import VpApfPlusParams
 from systems.kernels.layout import VpApfPlusRecord
 from systems.kernels.vp_apf_plus import (ARRIVAL, ASKED_AT, CLOSE, FLAG, GOALS, MEMORY, OVER_BUDGET,  # noqa: F401
                                          PLANNING_TIME, REPLANS, REQUEST, SPEED, TAKEN, TIMER, VP_APF_PLUS,
-                                         WORST_PLAN, YIELD_T0, YIELDED, YIELDING, S, pack_plan)
+                                         WORST_PLAN, YIELD_T0, YIELDED, YIELDING, S, corner_speeds,
+                                         pack_plan)
 from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
@@ -73,8 +74,9 @@ _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
 @dataclass(frozen=True)
 class Plan:
     """A plan (immutable; replaced, never edited): dense waypoints W (K, nq), end-effector positions
-    along them E (K, 2, 3), segment durations T (K − 1,), the largest-joint distance left at each
-    waypoint D (K,), the final end-effector targets (2, 3), the goals it was made for, the arm that
+    along them E (K, 2, 3), segment durations T (K − 1,), the largest-joint speed allowed at each
+    waypoint V (K,) (`corner_speeds`: a stop at the end, corners turned within the path's
+    acceleration), the final end-effector targets (2, 3), the goals it was made for, the arm that
     yields (−1: none), whether the goals provably conflict, and which path was found (straight,
     arm_by_arm, rrt; posture: none found, the goal posture is pulled directly; none: no goal
     posture either, VP-APF's attraction to the goals)."""
@@ -82,7 +84,7 @@ class Plan:
     W: np.ndarray
     E: np.ndarray
     T: np.ndarray
-    D: np.ndarray
+    V: np.ndarray
     targets: np.ndarray
     goals: np.ndarray
     yielding: int
@@ -93,7 +95,7 @@ class Plan:
 
     def __post_init__(self):
         flags = (self.kind != "none", self.yielding, self.conflict)  # goal posture found, yielding arm, conflict
-        object.__setattr__(self, "table", pack_plan(self.W, self.E, self.T, self.D, self.targets, self.goals, flags))
+        object.__setattr__(self, "table", pack_plan(self.W, self.E, self.T, self.V, self.targets, self.goals, flags))
 
 
 class VpApfPlusController(VpApfController):
@@ -172,8 +174,8 @@ class VpApfPlusController(VpApfController):
         else:
             v_ee = P.path_speed
         T = np.maximum(np.maximum(dq / P.path_joint_speed, dx / v_ee), 1e-6)
-        D = np.r_[np.cumsum(dq[::-1])[::-1], 0.0]  # remaining largest-joint distance at each waypoint
-        return Plan(W, E, T, D, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
+        V = corner_speeds(W, P.path_acceleration, self._dt)
+        return Plan(W, E, T, V, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
                     conflict, kind)
 
     def _plans(self) -> bool:

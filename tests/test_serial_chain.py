@@ -94,10 +94,10 @@ class TestLawTables(unittest.TestCase):
         rng = np.random.default_rng(4)
         K, nq = 7, 12
         W, E, T = rng.normal(size=(K, nq)), rng.normal(size=(K, 2, 3)), rng.random(K - 1)
-        D, targets, goals = rng.random(K), rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
+        V, targets, goals = rng.random(K), rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
         for flags in ((True, -1, False), (False, 1, True)):
-            got = plan_tables(pack_plan(W, E, T, D, targets, goals, flags))
-            for a, b in zip(got[:6], (W, E, T, D, targets, goals)):
+            got = plan_tables(pack_plan(W, E, T, V, targets, goals, flags))
+            for a, b in zip(got[:6], (W, E, T, V, targets, goals)):
                 np.testing.assert_array_equal(a, b)
             self.assertEqual(tuple(got[6]), tuple(int(f) for f in flags))
 

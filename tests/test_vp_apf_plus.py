@@ -10,8 +10,8 @@ from diagrams.scenario import load_scenario
 from diagrams.simulation import build_simulation
 from systems.apf_common import TELEMETRY, law_state
 from systems.kernels.linalg import null_space_projector
-from systems.kernels.vp_apf_plus import (circulation_axis, joint_velocity, joint_velocity_within_limits,
-                                         velocity_damper)
+from systems.kernels.vp_apf_plus import (SPEED, circulation_axis, corner_speeds, joint_velocity,
+                                         joint_velocity_within_limits, path_reference, velocity_damper)
 from tests.reference import damped_pinv_apply
 from systems.vp_apf_plus import ARRIVAL, CLOSE, MEMORY, PLANNING_TIME, REPLANS, S, TAKEN, YIELDED, YIELDING
 
@@ -79,6 +79,58 @@ class TestCirculation(unittest.TestCase):
         # Head-on (relative motion along n̂): still a valid axis.
         a = circulation_axis(n, np.array([0.0, -0.5, 0.0]))
         self.assertAlmostEqual(a @ n, 0.0, delta=1e-12)
+
+
+class TestPathReference(unittest.TestCase):
+    A, DT = 6.0, 0.005  # the default path_acceleration [rad/s²] and control period [s]
+
+    def follow(self, corners):
+        """The reference's q̇_ff along a densified path through `corners` at 1 rad/s, tracked
+        perfectly (gate 1), until it ends; returns (q̇_ff per period, the last q_ref)."""
+        W = [np.asarray(corners[0], float)]
+        for a, b in zip(corners[:-1], corners[1:]):
+            a, b = np.asarray(a, float), np.asarray(b, float)
+            n = int(np.ceil(np.abs(b - a).max() / 0.05))
+            W += [a + (b - a) * (i / n) for i in range(1, n + 1)]
+        W = np.array(W)
+        K = len(W)
+        T = np.abs(np.diff(W, axis=0)).max(axis=1) / 1.0
+        V = corner_speeds(W, self.A, self.DT)
+        E, targets, shift = np.zeros((K, 2, 3)), np.zeros((2, 3)), np.zeros((2, 3))
+        mem = np.zeros(MEMORY)
+        out, q_ref = [], W[0]
+        for _ in range(4000):
+            mem_old = mem.copy()
+            q_ref, _, qd_ff, on_path = path_reference(W, E, T, V, targets, shift, q_ref, mem_old, mem, 0.1,
+                                                      self.A, self.DT)
+            out.append(qd_ff)
+            if not on_path:
+                break
+        return np.array(out), q_ref, W
+
+    def test_a_corner_is_turned_within_a_few_periods_of_acceleration(self):
+        # A corner taken at the path's speed steps q̇ by up to 2 rad/s in one period (a Panda's
+        # computed torque saturated on such a step and lost the arm); the reference slows down for
+        # it: no joint's q̇_ff changes by more than 3 a·dt at a corner (the turn at the corner's
+        # speed, the speed's change, the waypoint passed within a period: 2.8 a·dt measured) from
+        # one period to the next, and by no more than a·dt on the straights and at the stop.
+        qd, q_end, W = self.follow([(0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (0.5, 0.5, 0.2), (0.0, 0.6, 0.2)])
+        steps = np.abs(np.diff(qd, axis=0)).max(axis=1)
+        self.assertLessEqual(steps.max(), 3 * self.A * self.DT)
+        straight = np.abs(np.diff(np.sign(qd), axis=0)).max(axis=1) == 0  # no joint starts or turns
+        self.assertLessEqual(steps[straight].max(), self.A * self.DT * (1 + 1e-6))
+        self.assertGreater(np.abs(qd).max(), 0.9)  # at speed between the corners
+        np.testing.assert_allclose(q_end, W[-1], atol=1e-12)  # it ends at the path's end, stopped
+        np.testing.assert_array_equal(qd[-1], 0.0)
+
+    def test_a_straight_path_stops_at_its_end_only(self):
+        # Along one straight edge every waypoint's speed is the braking speed to the end:
+        # (v − 0)(v + a·dt) = 2 a D, D the largest joint distance left.
+        W = np.linspace([0.0, 0.0], [1.0, 0.4], 21)
+        D = np.abs(W - W[-1]).max(axis=1)
+        h = self.A * self.DT / 2
+        np.testing.assert_allclose(corner_speeds(W, self.A, self.DT), np.sqrt(h * h + 2 * self.A * D) - h,
+                                   rtol=1e-9, atol=1e-12)
 
 
 class TestNullSpace(unittest.TestCase):

@@ -30,17 +30,19 @@ MEMORY = GOALS + 6
 
 
 @jit
-def path_reference(W, E, T, D, targets, shift, q_des, mem_old, mem, track_error, acceleration, dt):
+def path_reference(W, E, T, V, targets, shift, q_des, mem_old, mem, track_error, acceleration, dt):
     """The reference at progress s along the plan (W: waypoints, E: end-effector positions, T:
-    segment times, D: largest-joint distance left), and the progress's next value (in mem). `shift`
-    (2, 3) is how far each arm's goal has moved since the plan was made: the end-effector path is
-    shifted by it in proportion to the progress (none at the start, all at the end), so that a moved
-    goal is followed from the next update on, without a new plan.
+    segment times, V: the largest-joint speed allowed at each waypoint, `corner_speeds`), and the
+    progress's next value (in mem). `shift` (2, 3) is how far each arm's goal has moved since the plan
+    was made: the end-effector path is shifted by it in proportion to the progress (none at the
+    start, all at the end), so that a moved goal is followed from the next update on, without a new
+    plan.
 
     s advances at the segment's speed times the tracking gate (1 − e/track_error), e the largest
     joint error of the commanded posture, within the path's acceleration: ramped up from the last
-    speed and down so that it can stop at the end (no velocity steps). Returns (q_ref, p_ref,
-    q̇_ff, on_path); at the end q_ref is the last waypoint, p_ref the targets and q̇_ff zero."""
+    speed and down so that it reaches the next waypoint no faster than V there (no velocity steps:
+    it stops at the end, and turns a corner slowly enough). Returns (q_ref, p_ref, q̇_ff, on_path);
+    at the end q_ref is the last waypoint, p_ref the targets and q̇_ff zero."""
     s, K = mem_old[S], W.shape[0]
     if K > 1 and s < K - 1:
         i = int(s)
@@ -48,18 +50,49 @@ def path_reference(W, E, T, D, targets, shift, q_des, mem_old, mem, track_error,
         q_ref = W[i] + f * (W[i + 1] - W[i])
         p_ref = E[i] + f * (E[i + 1] - E[i]) + (s / (K - 1.0)) * shift
         error = 0.0  # the largest joint error of the commanded posture
+        step = 0.0  # this segment's largest joint step [rad]
         for j in range(len(q_ref)):
             error = max(error, abs(q_ref[j] - q_des[j]))
+            step = max(step, abs(W[i + 1, j] - W[i, j]))
         gate = max(0.0, 1.0 - error / track_error)
-        step = D[i] - D[i + 1]  # this segment's largest joint step [rad]
         speed = min(gate * step / T[i], mem_old[SPEED] + acceleration * dt,
-                    math.sqrt(max(2.0 * acceleration * (D[i] - f * step), 0.0)))
+                    braking_speed(V[i + 1], (1.0 - f) * step, acceleration, dt))
         mem[SPEED] = speed
         s_dot = speed / max(step, 1e-12)
         mem[S] = min(s + s_dot * dt, K - 1.0)
         return q_ref, p_ref, s_dot * (W[i + 1] - W[i]), True
     mem[SPEED] = 0.0
     return W[K - 1].copy(), targets + shift, np.zeros(W.shape[1]), False
+
+
+@jit
+def braking_speed(v_end, x, acceleration, dt):
+    """The largest speed now from which speeds falling by a·dt per period cover at most x before
+    they are down to v_end: (v − v_end)(v + v_end + a·dt) = 2 a x (the discrete-time form of
+    v² = v_end² + 2 a x, so that the last period before a stop or a corner is no step)."""
+    h = 0.5 * acceleration * dt
+    return math.sqrt((v_end + h) * (v_end + h) + 2.0 * acceleration * x) - h
+
+
+def corner_speeds(W, acceleration, dt) -> np.ndarray:
+    """The largest-joint speed allowed at each of the path's waypoints (K,), for `path_reference`:
+    zero at the end; at a corner, the speed whose change of direction (the step in q̇, largest joint)
+    is one control period's acceleration, a·dt / ‖u_out − u_in‖_∞, u a segment's direction scaled to
+    a largest joint step of 1; and no faster than braking at `acceleration` (`braking_speed`) allows
+    for what follows. Since the waypoint is passed within a period, at a speed up to a·dt above V
+    there, q̇ steps by at most 3 a·dt at a corner (tests/test_vp_apf_plus.py), and by a·dt elsewhere."""
+    K = W.shape[0]
+    V = np.zeros(K)
+    if K < 2:
+        return V
+    dW = np.diff(W, axis=0)
+    steps = np.maximum(np.abs(dW).max(axis=1), 1e-12)
+    u = dW / steps[:, None]
+    for i in range(K - 2, -1, -1):
+        braking = braking_speed(V[i + 1], steps[i], acceleration, dt)
+        turn = np.abs(u[i] - u[i - 1]).max() if i > 0 else 0.0
+        V[i] = min(braking, acceleration * dt / turn) if turn > 1e-9 else braking
+    return V
 
 
 @jit
@@ -158,7 +191,7 @@ def velocity_damper(qd, G, bound, passes):
 
 
 @jit
-def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, shift, goal_speed, plan_flags, mem_old, mem, P,
+def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, V, targets, shift, goal_speed, plan_flags, mem_old, mem, P,
                     limits, seed, first_three, step, tel):
     """One update of `vp_apf_plus` (systems/vp_apf_plus.py's docstring gives the equations).
 
@@ -173,7 +206,7 @@ def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, shift, goal_s
     null_space = P.null_space > 0.0
     nv = J_E.shape[2]
 
-    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, D, targets, shift, q_des, mem_old, mem, P.track_error,
+    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, V, targets, shift, q_des, mem_old, mem, P.track_error,
                                                   P.path_acceleration, P.dt)
     v_att, en = np.zeros((2, 3)), np.zeros(2)
     ramp = min(mem_old[S] / (W.shape[0] - 1.0), 1.0) if W.shape[0] > 1 else 1.0
@@ -252,17 +285,17 @@ def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, D, targets, shift, goal_s
     return qd, stalled
 
 
-def pack_plan(W, E, T, D, targets, goals, flags) -> np.ndarray:
+def pack_plan(W, E, T, V, targets, goals, flags) -> np.ndarray:
     """A plan's tables as the kernels' `plan` argument: one flat buffer (K, nq and the three flags,
-    small integers held exactly as floats, then W, E, T, D, the targets and the goals the plan was
+    small integers held exactly as floats, then W, E, T, V, the targets and the goals the plan was
     made for), which `plan_tables` unpacks."""
-    return np.concatenate([[W.shape[0], W.shape[1]], flags, W.ravel(), E.ravel(), T, D,
+    return np.concatenate([[W.shape[0], W.shape[1]], flags, W.ravel(), E.ravel(), T, V,
                            targets.ravel(), goals.ravel()]).astype(float)
 
 
 @jit
 def plan_tables(plan):
-    """(W, E, T, D, targets, goals, flags) from `pack_plan`'s buffer (views, and the flags as integers;
+    """(W, E, T, V, targets, goals, flags) from `pack_plan`'s buffer (views, and the flags as integers;
     see `Plan`)."""
     K, nq = int(plan[0]), int(plan[1])
     flags = (int(plan[2]), int(plan[3]), int(plan[4]))
@@ -273,9 +306,9 @@ def plan_tables(plan):
     i += 6 * K
     T = plan[i:i + K - 1]
     i += K - 1
-    D = plan[i:i + K]
+    V = plan[i:i + K]
     i += K
-    return W, E, T, D, plan[i:i + 6].reshape((2, 3)), plan[i + 6:i + 12].reshape((2, 3)), flags
+    return W, E, T, V, plan[i:i + 6].reshape((2, 3)), plan[i + 6:i + 12].reshape((2, 3)), flags
 
 
 @jit
@@ -286,7 +319,7 @@ def vp_apf_plus_step(state, plan, goals, geometry, x, floats, ints, step):
     (bit k: arm k)."""
     tables = law_tables(floats, ints)
     desired, tel, mem = state_parts(x, tables.limits.nq)
-    W, E, T, D, targets, plan_goals, plan_flags = plan_tables(plan)
+    W, E, T, V, targets, plan_goals, plan_flags = plan_tables(plan)
     P = read_vp_apf_plus(tables.prm)
     shift = goals - plan_goals  # the goals' move since the plan: followed at once (`path_reference`)
     goal_speed = np.zeros((2, 3))
@@ -300,7 +333,7 @@ def vp_apf_plus_step(state, plan, goals, geometry, x, floats, ints, step):
         shift[plan_flags[1]] = 0.0  # a yielding arm keeps the posture it yields to
         goal_speed[plan_flags[1]] = 0.0
     nq = tables.limits.nq
-    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], geometry, tables.mask, tables.on_ee, W, E, T, D, targets,
+    qd, stalled = vp_apf_plus_law(state[:nq], desired[:nq], geometry, tables.mask, tables.on_ee, W, E, T, V, targets,
                                   shift, goal_speed, plan_flags, mem.copy(), mem, P, tables.limits, tables.seed,
                                   tables.first_three, step, tel)
     command(desired, qd, tables.limits)
