@@ -558,6 +558,9 @@ def make_dual_arm_station(scenario: Scenario) -> DualArmStation:
 
 
 CRITICAL_DAMPING = 1.0  # the least damping ratio at which a 2nd-order mode does not overshoot
+# The gain margin the law's loop around the least damped joint mode must keep (`pid_mode`, condition 2):
+# the single-mode model leaves out the coupling of the modes through M(q) that the per-joint PIDs ignore.
+LAW_GAIN_MARGIN = 1.25
 
 
 def pid_mode(pid, gain_scale: dict, least: dict, law_rate: float) -> tuple[str, str]:
@@ -575,10 +578,14 @@ def pid_mode(pid, gain_scale: dict, least: dict, law_rate: float) -> tuple[str, 
        a joint mode of natural frequency ω_m = ω √λ and damping ratio ζ_m = ζ √λ (λ the least of
        `least_damped_modes`) tracks it as (2ζ_m ω_m s + ω_m²)/(s² + 2ζ_m ω_m s + ω_m²). The loop's
        characteristic polynomial s³ + 2ζ_m ω_m s² + (ω_m² + 2Kζ_m ω_m) s + K ω_m² is Hurwitz iff
-       2ζ_m ω_m > K (1 − 4ζ_m²) (Routh). Coupled joints (the Panda's 1 and 3) leave modes with
-       ζ_m = 0.26 at start poses where c = 0.86: those arms arrived and left again. (At the default
-       ω = 60, ζ = 2 and K = 6 the bound is ζ_m > 0.267; the paper arm's least ζ_m over its sampled
-       poses is 0.295 or more on all 600 benchmark tasks of seeds 0 and 1.)
+       2ζ_m ω_m > K (1 − 4ζ_m²) (Routh); it must hold with K raised by LAW_GAIN_MARGIN. Coupled
+       joints (the Panda's 1 and 3) leave modes with ζ_m = 0.26 at start poses where c = 0.86:
+       those arms arrived and left again; and with the bound met by 1–2 % (Routh's ratio 1.01–1.02,
+       crossing tasks 70 and 93 of the Panda pair's seed 0) an arm at its goal still cycled there
+       (±0.05 rad at 1.2 Hz on joints 1 and 3), where computed torque held it. (At the default ω =
+       60, ζ = 2, K = 6 and the margin the bound is ζ_m > 0.289; the paper arm's least Routh ratio
+       over the 600 benchmark tasks of seeds 0 and 1 is 1.33, the UR5e pair's 19, the Panda
+       pair's 1.00–1.06 on the 11 of 900 tasks of seeds 0–2 that met the unmargined bound.)
     Held joints (`held_joints`) take computed torque too: an apparent-inertia PID counts on the other
     joints being free, and a waist joint under both arms yielded 0.13 rad to their reactions in 1 s."""
     if pid.mode != "auto":
@@ -592,9 +599,10 @@ def pid_mode(pid, gain_scale: dict, least: dict, law_rate: float) -> tuple[str, 
                                     f"ratio ζ √c = {zeta:.2f} < 1")
     for name, lam in least.items():
         z_m, w_m = pid.damping_ratio * math.sqrt(max(lam, 0.0)), pid.bandwidth * math.sqrt(max(lam, 0.0))
-        if not 2.0 * z_m * w_m > law_rate * (1.0 - 4.0 * z_m * z_m):
+        if not 2.0 * z_m * w_m > LAW_GAIN_MARGIN * law_rate * (1.0 - 4.0 * z_m * z_m):
             return "inverse_dynamics", (f"the {name} arm's least damped joint mode (ζ_m = {z_m:.2f}, ω_m = {w_m:.1f} "
-                                        f"rad/s) cannot carry the law's rate {law_rate:g} 1/s")
+                                        f"rad/s) cannot carry the law's rate {law_rate:g} 1/s with a gain margin "
+                                        f"of {LAW_GAIN_MARGIN:g}")
     return "apparent_inertia", f"ζ √c = {zeta:.2f} ≥ 1 on every arm, and every arm's least damped mode carries the law"
 
 

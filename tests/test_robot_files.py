@@ -183,6 +183,28 @@ class TestStableAtTheGoal(unittest.TestCase):
         self.assertGreater(moved["left"], 0.01)  # [m]: the limit cycle the derived mode removes
 
 
+    @pytest.mark.slow
+    def test_a_mode_that_meets_routh_by_2_percent_is_not_trusted(self):
+        # The Panda pair's crossing task 93 of the bench's seed 0: the right arm's least damped mode
+        # meets the unmargined Routh bound by 2 %; with apparent-inertia PIDs that arm arrived (3.6 s)
+        # and cycled by up to 5 cm about its goal for the rest of the run. The gain margin derives
+        # computed torque, and the arm stays.
+        from diagrams import bench
+        from diagrams.simulation import run
+        base = bench.bench_base("panda_pair", 10.0)
+        task = bench.make_task(bench._Sampler(base), 0, "crossing", 93)
+
+        def last_second(sim, metrics):
+            t = sim.logs()["state"].sample_times()
+            last = t >= t[-1] - 1.0
+            return metrics, {k: float(np.linalg.norm(np.ptp(p[last], axis=0))) for k, p in sim.ee_positions().items()}
+        metrics, moved = run(bench.task_scenario(base, task, "vp_apf_plus"), then=last_second)
+        self.assertEqual(metrics["pid_mode"], "inverse_dynamics")
+        self.assertIn("gain margin", metrics["pid_mode_reason"])
+        self.assertTrue(metrics["reached"]["left"] and metrics["reached"]["right"], metrics["goal_error_m"])
+        self.assertLess(max(moved.values()), 0.001)  # [m] of end-effector motion in the last second
+
+
 class TestExamples(unittest.TestCase):
     @pytest.mark.slow  # plans: seconds where the kernels run as Python
     def test_the_dh_example_runs(self):

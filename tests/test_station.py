@@ -185,7 +185,8 @@ class TestSampling(unittest.TestCase):
 
 class TestPidMode(unittest.TestCase):
     """`station.pid_mode`'s two derived conditions (ζ √c ≥ 1; the law's loop around the least damped
-    joint mode is Hurwitz, 2 ζ_m ω_m > K (1 − 4 ζ_m²)) at the defaults ω = 60, ζ = 2, K = 6."""
+    joint mode is Hurwitz with a gain margin g, 2 ζ_m ω_m > g K (1 − 4 ζ_m²)) at the defaults ω = 60,
+    ζ = 2, K = 6, g = 1.25."""
 
     def mode(self, c=1.0, zeta_m=0.5, held=False, law_rate=6.0):
         from diagrams.scenario import PidParams
@@ -198,9 +199,9 @@ class TestPidMode(unittest.TestCase):
         self.assertEqual(self.mode(), "apparent_inertia")
         self.assertEqual(self.mode(c=0.24), "inverse_dynamics")  # ζ √c = 0.98
         self.assertEqual(self.mode(c=0.26), "apparent_inertia")  # 1.02
-        # Routh at K = 6, ω_m = 30 ζ_m: 2 ζ_m ω_m = 60 ζ_m² > 6 (1 − 4 ζ_m²)  <=>  ζ_m > 0.2673
-        self.assertEqual(self.mode(zeta_m=0.26), "inverse_dynamics")
-        self.assertEqual(self.mode(zeta_m=0.28), "apparent_inertia")
-        self.assertEqual(self.mode(zeta_m=0.28, law_rate=12.0), "inverse_dynamics")  # a faster law needs more
+        # Routh at g K = 7.5, ω_m = 30 ζ_m: 2 ζ_m ω_m = 60 ζ_m² > 7.5 (1 − 4 ζ_m²)  <=>  ζ_m > 0.2887
+        self.assertEqual(self.mode(zeta_m=0.28), "inverse_dynamics")  # Hurwitz (ζ_m > 0.2673), no margin
+        self.assertEqual(self.mode(zeta_m=0.30), "apparent_inertia")
+        self.assertEqual(self.mode(zeta_m=0.30, law_rate=12.0), "inverse_dynamics")  # a faster law needs more
         self.assertEqual(self.mode(zeta_m=0.5, law_rate=1e6), "apparent_inertia")  # ζ_m ≥ 1/2: any rate
         self.assertEqual(self.mode(held=True), "inverse_dynamics")
