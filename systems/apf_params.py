@@ -175,8 +175,11 @@ class VpApfPlusParams(VpApfParams):
             speed, in one rotation sense shared by both arms (mirror images), chosen from the
             nominal relative motion when the pair comes into range and held while it stays (Becker
             et al. 2021); 0 switches it off.
-        watchdog: detect a deadlock (both arms slower than `watchdog_speed` and one of them not at
-            its target, for `watchdog_time`) and resolve it: where the arms are closer than d + p1,
+        watchdog: detect a deadlock by the progress made (an arm away from its target, and over a
+            window of `watchdog_time` neither the plan's reference advanced by watchdog_speed ×
+            watchdog_time nor any arm away from its target came `watchdog_progress` nearer it, or
+            half its distance: speed is no progress, so an arm that creeps or cycles is caught) and
+            resolve it: where the arms are closer than d + p1,
             the leader keeps its goal, the follower yields (goes to the goal posture nearest its goal
             that keeps d + plan_margin) for at most `yield_time`, then both replan to their own
             goals; elsewhere both replan at once.
@@ -190,10 +193,15 @@ class VpApfPlusParams(VpApfParams):
             path_acceleration: [rad/s²], the reference's largest joint acceleration (it starts and
             stops without a velocity step).
         track_error: [rad], the path's reference waits for the arms: it advances at
-            (1 − e/track_error) of its speed, e the largest joint error of the commanded posture.
+            (1 − e/track_error) of its speed, e the largest joint error of the measured posture.
+        watch: the plan is watched (at the supervisory rate): a replan from where the arms are is
+            asked for when the measured posture has been track_error or more from the reference
+            for `off_plan_time`, or when the plan's next waypoints (`WATCH_AHEAD`), moved by the
+            arms' present deviation from the reference, come closer than d where the plan kept d
+            (the other arm's actual motion breaks the plan's next segment).
         critical_clearance: [m], ρ below which a null-space repulsion turns into Eq 22's full one.
         limit_band: [rad], limit_gain: [1/s], the joint-limit term (null_space).
-        watchdog_speed: [rad/s], watchdog_time, yield_time: [s].
+        watchdog_speed: [rad/s], watchdog_progress: [m], watchdog_time, off_plan_time, yield_time: [s].
         ik_iterations: SNOPT's major iterations limit of each goal-posture IK solve on the SceneGraph
             path (the compiled path solves postures on its capsules, `systems.kernels.posture`; 0:
             SNOPT's own, 1000). The solves that succeed take few; the ones that fail (most of them on conflicting
@@ -235,7 +243,10 @@ class VpApfPlusParams(VpApfParams):
     limit_band: float = 0.3
     limit_gain: float = 2.0
     watchdog_speed: float = 0.05
+    watchdog_progress: float = 0.01
     watchdog_time: float = 0.5
+    watch: bool = True
+    off_plan_time: float = 0.5
     yield_time: float = 3.0
     damper_rate: float = 5.0
     ik_iterations: int = 100
@@ -252,11 +263,11 @@ class VpApfPlusParams(VpApfParams):
         if self.plan_latency not in PLAN_LATENCIES:
             raise ValueError(f"{prefix}.plan_latency must be one of {', '.join(PLAN_LATENCIES)}, got "
                              f"{self.plan_latency!r}")
-        for name in ("goal_posture", "plan", "null_space", "watchdog"):
+        for name in ("goal_posture", "plan", "null_space", "watchdog", "watch"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, got {getattr(self, name)!r}")
         _check(self, prefix, nonneg=("circulation", "plan_margin", "posture_gain", "critical_clearance",
-                                     "limit_band", "limit_gain", "watchdog_speed", "damper_rate", "plan_budget_s",
-                                     "replan_distance"),
+                                     "limit_band", "limit_gain", "watchdog_speed", "watchdog_progress", "damper_rate",
+                                     "plan_budget_s", "replan_distance"),
                positive=("path_speed", "path_speed_far", "path_joint_speed", "path_acceleration", "track_error", "watchdog_time",
-                         "yield_time"))
+                         "off_plan_time", "yield_time"))

@@ -6,8 +6,9 @@ For arm k with end-effector E, in every control period:
   reference   q_ref(s), p_ref(s): a point s along the plan (a collision-free joint-space path to a
               goal posture that holds both goals d + plan_margin apart, `DualArmPlanner`), and the
               end-effector positions along it; s advances at the path's speed times
-              (1 − e/track_error), e the largest joint error of the commanded posture, so the
-              reference waits for arms held back by the repulsion. Without a plan, q_ref is the goal
+              (1 − e/track_error), e the largest joint error of the measured posture, so the
+              reference waits for arms held back by the repulsion or lagging behind it (its
+              progress follows the arms, not the command). Without a plan, q_ref is the goal
               posture and p_ref the goal.
   Eq 18       v_att = ζ-saturated attraction towards p_ref (a moving goal);
   Eq 19–20    v_rep at every repelling pair, with the goal distance of Eq 15 measured to the final
@@ -25,12 +26,18 @@ For arm k with end-effector E, in every control period:
               every Jacobian and term and q̇ re-solved, until no free joint is pushed into its limit
               (saturation in the null space, Flacco et al. 2012); q̇_limits pushes joints out of
               limit_band, never past the reference posture.
-  watchdog    both arms commanded slower than watchdog_speed, one of them (on conflicting goals:
-              the leader) not at its target, for watchdog_time: if they are closer than d + p1,
+  watchdog    no progress over a window of watchdog_time while an arm (on conflicting goals: the
+              leader) is away from its target: the reference did not advance by watchdog_speed ×
+              watchdog_time and no arm away from its target came watchdog_progress (or half its
+              distance) nearer it (`made_progress`); if the arms are closer than d + p1,
               the leader keeps its goal and the follower yields (the plan is remade to the posture
               nearest its goal that keeps d + plan_margin) for at most yield_time, then both replan
               to their own goals from where they are; if they are not (an arm stuck in a bad
               posture), both replan at once.
+  watch       the plan's progress follows the measured posture (above); a replan from where the
+              arms are is asked for when they have been track_error or more from the reference for
+              off_plan_time, or when the next WATCH_AHEAD waypoints, moved by the arms' deviation
+              from the reference, come closer than d where the plan kept d (`plan_broken`).
   Algorithm 1 VP-APF's random disturbance, as in `vp_apf`, once the path is done.
   damper      last, q̇ is projected so that no repelling pair closes faster than γ ρ (ḋ ≥ −γ ρ).
 
@@ -60,14 +67,16 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 
 from systems.apf_params import VpApfPlusParams
-from systems.kernels.layout import VpApfPlusRecord
-from systems.kernels.vp_apf_plus import (ARRIVAL, ASKED_AT, CLOSE, FLAG, GOALS, MEMORY, OVER_BUDGET,  # noqa: F401
-                                         PLANNING_TIME, REPLANS, REQUEST, SPEED, TAKEN, TIMER, VP_APF_PLUS,
-                                         WORST_PLAN, YIELD_T0, YIELDED, YIELDING, S, corner_speeds,
-                                         pack_plan)
+from systems.kernels.layout import TEL_GOAL_ERROR, VpApfPlusRecord
+from systems.kernels.vp_apf_plus import (ARRIVAL, ASKED_AT, CLOSE, GOALS, MEMORY, OFF_PLAN, OVER_BUDGET,  # noqa: F401
+                                         PLANNING_TIME, REPLANS, REQUEST, SPEED, TAKEN, VP_APF_PLUS, WATCH_REPLANS,
+                                         WINDOW_E0, WINDOW_S0, WINDOW_T0, WORST_PLAN, YIELD_T0, YIELDED, YIELDING,
+                                         S, corner_speeds, pack_plan)
 from systems.vp_apf import VpApfController
 
 SUPERVISE_PERIOD = 0.1  # [s], the watchdog's and re-planner's rate
+WATCH_AHEAD = 10  # waypoints of the plan's next segment that the watch checks (≤ 0.5 rad of path)
+WATCH_REASONS = ("off_plan", "blocked")  # why the watch asks for a replan (`plan_broken`), as counted
 _MAX_SEGMENT = 0.05  # [rad], the dense path's largest joint step
 
 
@@ -114,7 +123,7 @@ class VpApfPlusController(VpApfController):
                          for a in arms for b in a.body_indices)
         memory = np.zeros(MEMORY + 3 * n_rows * n_rows)  # plan_status: the progress, the watchdog, the axes
         memory[[YIELDING, YIELDED, REQUEST]] = -1.0
-        memory[ARRIVAL] = math.inf
+        memory[[ARRIVAL, WINDOW_E0, WINDOW_E0 + 1]] = math.inf
         memory[GOALS:GOALS + 6] = np.asarray(goals, dtype=float).ravel()
         super().__init__(plant=plant, arms=arms, goals=goals, safety_distance=safety_distance,
                          control_period=control_period, goal_tolerance=goal_tolerance, q0=q0, params=params,
@@ -136,9 +145,8 @@ class VpApfPlusController(VpApfController):
         self._set_law(VP_APF_PLUS, VpApfPlusRecord(  # VP-APF's Eq 18–23 and Algorithm 1's parameters, then ours
             **self._record(params)._asdict(), posture_gain=P.posture_gain, track_error=P.track_error,
             path_acceleration=P.path_acceleration, critical_clearance=P.critical_clearance, limit_band=P.limit_band,
-            limit_gain=P.limit_gain, circulation=P.circulation, watchdog_speed=P.watchdog_speed,
-            watchdog_time=P.watchdog_time, dt=self._dt, goal_posture=float(P.goal_posture),
-            null_space=float(P.null_space), watchdog=float(P.watchdog), damper_rate=P.damper_rate,
+            limit_gain=P.limit_gain, circulation=P.circulation, dt=self._dt, goal_posture=float(P.goal_posture),
+            null_space=float(P.null_space), damper_rate=P.damper_rate,
             path_speed=P.path_speed),
             on_ee=self._on_ee, seed=seed)
         direct = self._direct_plan(self._q0, self._goals)
@@ -275,7 +283,7 @@ class VpApfPlusController(VpApfController):
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         mem[:] = 0.0
         mem[YIELDING] = mem[YIELDED] = mem[REQUEST] = -1.0
-        mem[ARRIVAL] = math.inf
+        mem[ARRIVAL] = mem[WINDOW_E0] = mem[WINDOW_E0 + 1] = math.inf
         goals = self._goals_now(context)
         mem[GOALS:GOALS + 6] = goals.ravel()  # the goals' speed starts at zero
         q = self._state_port.Eval(context)[:self._nq]
@@ -330,10 +338,12 @@ class VpApfPlusController(VpApfController):
     @staticmethod
     def _take_over(mem, plan: Plan, t: float, q) -> None:
         """The law's memory as `plan` starts at time t with the arms at q: its progress from the
-        waypoint nearest q (the arms moved while it was made), the watchdog and the yield."""
-        mem[S] = float(np.argmin(np.abs(plan.W - q).max(axis=1)))
-        mem[TIMER] = mem[FLAG] = 0.0
-        mem[ARRIVAL] = math.inf
+        waypoint nearest q (the arms moved while it was made), the watch, the watchdog's window (its
+        goal distances taken at the next supervisory tick) and the yield."""
+        mem[S] = mem[WINDOW_S0] = float(np.argmin(np.abs(plan.W - q).max(axis=1)))
+        mem[OFF_PLAN] = 0.0
+        mem[WINDOW_T0] = t
+        mem[ARRIVAL] = mem[WINDOW_E0] = mem[WINDOW_E0 + 1] = math.inf
         mem[YIELDING] = plan.yielding
         if plan.yielding >= 0:
             mem[YIELDED] = plan.yielding
@@ -342,10 +352,63 @@ class VpApfPlusController(VpApfController):
     def _arrived(self, mem, t: float) -> bool:
         return t >= mem[ARRIVAL] - 1e-6 * self._dt
 
+    @staticmethod
+    def reference_posture(plan: Plan, s: float) -> np.ndarray:
+        """The plan's reference posture at progress s (as the update's `path_reference`)."""
+        K = len(plan.W)
+        if s >= K - 1:
+            return plan.W[-1]
+        i = int(s)
+        return plan.W[i] + (s - i) * (plan.W[i + 1] - plan.W[i])
+
+    def made_progress(self, plan: Plan, mem, en) -> bool:
+        """Whether the window that began at WINDOW_T0 made progress: the reference moved by
+        watchdog_speed × watchdog_time (largest joint), or an arm away from its target (on
+        conflicting goals: the leader; en its goal distances now) came watchdog_progress nearer it,
+        or half its distance (an arm converging on its goal)."""
+        P = self._P
+        moved = np.abs(self.reference_posture(plan, mem[S]) - self.reference_posture(plan, mem[WINDOW_S0])).max()
+        if moved >= P.watchdog_speed * P.watchdog_time:
+            return True
+        e0 = mem[WINDOW_E0:WINDOW_E0 + 2]
+        return any(e0[k] - en[k] >= min(P.watchdog_progress, 0.5 * e0[k]) for k in self._away(plan, en))
+
+    def _away(self, plan: Plan, en) -> list:
+        """The arms the watchdog waits for: away from their targets (a yield's follower on conflicting
+        goals stops where d allows, and is not waited for)."""
+        return [k for k in (0, 1) if en[k] >= self._tol and not (plan.conflict and plan.yielding == k)]
+
+    def _watchdog(self, plan: Plan, mem, en, t: float) -> bool:
+        """Whether the watchdog fires at this supervisory tick (it fires at the end of a window
+        without progress, `made_progress`); a window begins at each tick where none is open, where no
+        arm is waited for, and where one ends."""
+        if mem[WINDOW_E0] < math.inf and self._away(plan, en) and t - mem[WINDOW_T0] < self._P.watchdog_time - 1e-9:
+            return False  # the window is open
+        fired = mem[WINDOW_E0] < math.inf and bool(self._away(plan, en)) and not self.made_progress(plan, mem, en)
+        mem[WINDOW_T0], mem[WINDOW_S0] = t, mem[S]
+        mem[WINDOW_E0:WINDOW_E0 + 2] = en
+        return fired
+
+    def plan_broken(self, plan: Plan, mem, q) -> str | None:
+        """Why the plan no longer holds (None: it does): `off_plan`, the measured posture has been
+        track_error or more from the reference for off_plan_time; `blocked`, the plan's next
+        WATCH_AHEAD waypoints, moved by the arms' present deviation from the reference (the other
+        arm's actual motion against this one's next segment), come closer than d where the plan
+        itself kept d."""
+        if mem[OFF_PLAN] >= self._P.off_plan_time - 1e-9:
+            return "off_plan"
+        K, s = len(plan.W), mem[S]
+        if K < 2 or s >= K - 1:
+            return None
+        ahead = plan.W[int(s) + 1:int(s) + 1 + WATCH_AHEAD]
+        deviation = q - self.reference_posture(plan, s)
+        moved = min(self._planner.distance(w + deviation) for w in ahead)
+        return "blocked" if moved < self._d <= min(self._planner.distance(w) for w in ahead) else None
+
     def _supervise(self, context, state):
         """10 Hz: install a plan that took over since the last tick (or takes over now); with no plan
         pending, ask for one when a goal moved farther than replan_distance from the plan's goal,
-        when the watchdog fired, or when a yield is over."""
+        when the watchdog fired, when the watch finds the plan broken, or when a yield is over."""
         P = self._P
         mem = state.get_mutable_discrete_state(self._state_index).get_mutable_value()[self._memory]
         t = context.get_time()
@@ -364,13 +427,20 @@ class VpApfPlusController(VpApfController):
             return  # a plan is being made
         goals = self._goals_now(context)
         q = self._state_port.Eval(context)[:self._nq]
+        x = state.get_discrete_state().get_vector(self._state_index).get_value()
+        en = x[self._parts["telemetry"].start + TEL_GOAL_ERROR:][:2]  # the last update's goal distances
         new, leader = None, None
         if np.abs(goals - plan.goals).max() > P.replan_distance:
             new = "goals"
-        elif P.watchdog and mem[FLAG] > 0.0:
+        elif P.watchdog and self._watchdog(plan, mem, en, t):
             new = "deadlock"
             if plan.yielding < 0 and not plan.conflict and mem[CLOSE] > 0.0:
                 leader = self._leader(q, goals)  # arms stuck in front of each other: one yields
+        elif P.watch and self._plans() and (broken := self.plan_broken(plan, mem, q)) is not None:
+            new = broken
+            mem[WATCH_REPLANS + WATCH_REASONS.index(broken)] += 1.0
+            if plan.yielding >= 0 and not plan.conflict:
+                leader = 1 - plan.yielding  # the yield goes on, from where the arms are
         elif plan.yielding >= 0 and not plan.conflict:
             lead = 1 - plan.yielding
             at_goal = np.linalg.norm(self._ee_positions(q)[lead] - goals[lead]) < self._tol
@@ -418,5 +488,5 @@ class VpApfPlusController(VpApfController):
         return {"yielded": None if yielded < 0 else self._arms[yielded].name, "replans": int(mem[REPLANS]),
                 "plan": self.plan(ctx).kind, "planning_time_s": round(float(mem[PLANNING_TIME]), 4),
                 "plan_latency": self._P.plan_latency, "planner_worker": self._worker is not None,
-                "plans_over_budget": int(mem[OVER_BUDGET]),
+                "plans_over_budget": int(mem[OVER_BUDGET]), "watch_replans": {why: int(mem[WATCH_REPLANS + i]) for i, why in enumerate(WATCH_REASONS)},
                 "longest_plan_s": round(float(mem[WORST_PLAN]), 4)}

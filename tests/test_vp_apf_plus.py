@@ -13,7 +13,8 @@ from systems.kernels.linalg import null_space_projector
 from systems.kernels.vp_apf_plus import (SPEED, circulation_axis, corner_speeds, joint_velocity,
                                          joint_velocity_within_limits, path_reference, velocity_damper)
 from tests.reference import damped_pinv_apply
-from systems.vp_apf_plus import ARRIVAL, CLOSE, MEMORY, PLANNING_TIME, REPLANS, S, TAKEN, YIELDED, YIELDING
+from systems.vp_apf_plus import (ARRIVAL, CLOSE, MEMORY, OFF_PLAN, PLANNING_TIME, REPLANS, S, TAKEN, WINDOW_E0,
+                                 WINDOW_S0, WINDOW_T0, YIELDED, YIELDING)
 
 T = {name: i for i, name in enumerate(TELEMETRY)}
 
@@ -133,6 +134,124 @@ class TestPathReference(unittest.TestCase):
                                    rtol=1e-9, atol=1e-12)
 
 
+class TestPlanWatch(unittest.TestCase):
+    """The plan is watched: its progress follows the measured posture, the watchdog measures progress
+    (not speed), and a plan that the arms left, or that the other arm's actual motion breaks, is
+    replanned from where the arms are."""
+
+    def test_progress_follows_the_measured_posture(self):
+        # The gate reads the measured posture: the reference advances with the arms on it, stops
+        # when they are track_error or more off it (counting OFF_PLAN), whatever was commanded.
+        W = np.linspace([0.0, 0.0], [1.0, 0.4], 21)
+        K = len(W)
+        E, T, V = np.zeros((K, 2, 3)), np.full(K - 1, 0.05), corner_speeds(W, 6.0, 0.005)
+        z = np.zeros((2, 3))
+        for q, advances in ((W[0], True), (W[0] + [0.35, 0.0], False)):
+            mem = np.zeros(MEMORY)
+            mem[S] = 0.0
+            for _ in range(10):
+                old = mem.copy()
+                path_reference(W, E, T, V, z, z, q, old, mem, 0.3, 6.0, 0.005)
+            self.assertEqual(mem[S] > 0.0, advances)
+            self.assertAlmostEqual(mem[OFF_PLAN], 0.0 if advances else 10 * 0.005, places=12)
+        # In the law: the arms measured 0.35 rad off the reference (the command on it) stop it.
+        sim = build_simulation(crossing(duration=1.0))
+        sim.simulator.AdvanceTo(0.3)  # on the first plan's path
+        law = sim.controller
+        root = sim.simulator.get_mutable_context()
+        plant_ctx = sim.station.plant.GetMyContextFromRoot(root)
+        q = sim.station.plant.GetPositions(plant_ctx).copy()
+        before = law_state(law, law.GetMyContextFromRoot(root))["plan_status"]
+        self.assertLess(before[S], len(law.plan(law.GetMyContextFromRoot(root)).W) - 1)
+        for offset, advances in ((0.0, True), (0.35, False)):
+            q_off = q.copy()
+            q_off[0] += offset
+            after = law_state(law, update(sim, q_off))["plan_status"]
+            self.assertEqual(after[S] > before[S], advances)
+            before = after
+
+    @staticmethod
+    def law_and_plan():
+        sim = build_simulation(crossing(duration=0.2))
+        law = sim.controller
+        q0 = sim.station.q0
+        q1 = q0.copy()
+        q1[0] += 0.5  # a straight plan: the left arm's first joint, 0.5 rad
+        targets = law._ee_positions(q1)
+        return sim, law, law._timed(np.array([q0, q1]), targets, targets, -1, False, "straight")
+
+    def test_the_watchdog_counts_progress_not_speed(self):
+        sim, law, plan = self.law_and_plan()
+        P = law._P
+        mem = np.zeros(MEMORY)
+        e0 = np.array([0.2, 0.1])
+        mem[WINDOW_E0:WINDOW_E0 + 2] = e0
+        # An arm that moves but comes back (cycling), or moves sideways, made no progress: the
+        # speed the old watchdog measured would have seen none of it.
+        self.assertFalse(law.made_progress(plan, mem, e0))
+        self.assertFalse(law.made_progress(plan, mem, e0 + [0.05, -0.5 * P.watchdog_progress]))
+        # Progress: an arm that creeps a watchdog_progress nearer its goal, one that halves a short
+        # distance (converging), or the reference advancing along the plan.
+        self.assertTrue(law.made_progress(plan, mem, e0 - [P.watchdog_progress, 0.0]))
+        tol = law._tol
+        mem[WINDOW_E0:WINDOW_E0 + 2] = [4.0 * tol, 0.0]
+        self.assertTrue(law.made_progress(plan, mem, np.array([1.9 * tol, 0.0])))
+        mem[WINDOW_E0:WINDOW_E0 + 2] = e0
+        mem[S] = mem[WINDOW_S0] + 0.06 / 0.05  # 0.06 rad of path along 0.05 rad waypoints
+        self.assertTrue(law.made_progress(plan, mem, e0))
+        # The window: it fires at its end without progress, not before, and starts again.
+        mem[S] = mem[WINDOW_S0] = 0.0
+        mem[WINDOW_T0] = 1.0
+        self.assertFalse(law._watchdog(plan, mem, e0, 1.0 + 0.5 * P.watchdog_time))
+        self.assertTrue(law._watchdog(plan, mem, e0, 1.0 + P.watchdog_time))
+        self.assertEqual(mem[WINDOW_T0], 1.0 + P.watchdog_time)
+        # Arms at their targets are not waited for.
+        self.assertFalse(law._watchdog(plan, mem, np.zeros(2), 3.0))
+
+    def test_a_plan_the_arms_left_or_the_other_arm_blocks_is_broken(self):
+        sim, law, plan = self.law_and_plan()
+        mem = np.zeros(MEMORY)
+        q = law.reference_posture(plan, 0.0)
+        self.assertIsNone(law.plan_broken(plan, mem, q))  # on the plan, the plan's own clearance
+        mem[OFF_PLAN] = law._P.off_plan_time
+        self.assertEqual(law.plan_broken(plan, mem, q), "off_plan")
+        mem[OFF_PLAN] = 0.0
+        # The right arm moved (not along the plan) until the left arm's next waypoints would pass
+        # closer than d to it: blocked. The same deviation of the left arm alone (the right arm on
+        # its plan) that keeps d: not.
+        rng = np.random.default_rng(2)
+        right = sim.station.arms[1].q_indices
+        planner = law.planner
+        found = None
+        for _ in range(400):
+            dev = np.zeros_like(q)
+            dev[right] = rng.uniform(-0.8, 0.8, len(right))
+            ahead = [w + dev for w in plan.W[1:1 + 10]]
+            if min(planner.distance(w) for w in ahead) < law._d and planner.distance(q + dev) > 0.0:
+                found = dev
+                break
+        self.assertIsNotNone(found)
+        self.assertEqual(law.plan_broken(plan, mem, q + found), "blocked")
+
+    @pytest.mark.slow
+    def test_an_arm_pushed_off_its_plan_is_replanned_from_where_it_is(self):
+        # 300 N on the left end-effector for 1 s mid-crossing: the watch replans (the push breaks the
+        # plan's next segment), and both arms arrive sooner than with the plan unwatched (2.49 s
+        # against 2.80 s when measured), d kept either way.
+        from diagrams.scenario import Push
+        runs = {}
+        for watch in (True, False):
+            sc = crossing(duration=4.0, watch=watch)
+            sc.pushes = [Push(arm="left", force=[0.0, -300.0, 0.0], start_s=0.5, duration_s=1.0)]
+            runs[watch] = build_simulation(sc).run()
+        self.assertGreaterEqual(sum(runs[True]["watch_replans"].values()), 1)
+        self.assertEqual(sum(runs[False]["watch_replans"].values()), 0)
+        for m in runs.values():
+            self.assertTrue(m["reached"]["left"] and m["reached"]["right"])
+            self.assertGreaterEqual(m["min_distance_m"], load_scenario("crossing").safety_distance)
+        self.assertLess(max(runs[True]["time_to_goal_s"].values()), max(runs[False]["time_to_goal_s"].values()))
+
+
 class TestNullSpace(unittest.TestCase):
     def test_null_space_terms_leave_the_end_effector_velocity_unchanged(self):
         sim = build_simulation(crossing())
@@ -220,10 +339,11 @@ class TestWatchdog(unittest.TestCase):
         ctx = law.GetMyMutableContextFromRoot(root)
         sim.simulator.AdvanceTo(0.105)  # the first plan took over (plan_budget_s = 0.1)
         # Force a watchdog alarm with the arms close: the next supervisory update asks for a yield,
-        # which takes over plan_budget_s later.
+        # which takes over plan_budget_s later (the window's verdict is TestProgress's).
         mem = law.mutable_state_part(ctx, "plan_status")
-        from systems.vp_apf_plus import FLAG
-        mem[FLAG], mem[CLOSE] = 1.0, 1.0
+        mem[CLOSE] = 1.0
+        alarm = iter([True])
+        law._watchdog = lambda *args: next(alarm, False)  # this one tick's verdict
         sim.simulator.AdvanceTo(0.25)
         self.assertEqual(law_state(law, ctx)["plan_status"][YIELDING], -1)
         sim.simulator.AdvanceTo(0.305)
@@ -369,11 +489,11 @@ class TestSwitches(unittest.TestCase):
     @pytest.mark.slow
     def test_each_switch_changes_the_run_in_its_direction(self):
         def run(**params):
-            sim = build_simulation(crossing(duration=1.6, **params))
+            sim = build_simulation(crossing(duration=1.8, **params))
             m = sim.run()
             return m, sim.logs()["desired"].data()
         full, full_desired = run()
-        self.assertTrue(full["reached"]["left"] and full["reached"]["right"])  # at 1.52 s, along a path
+        self.assertTrue(full["reached"]["left"] and full["reached"]["right"])  # at 1.74 s, along a path
         self.assertIn(full["plan"], ("straight", "arm_by_arm", "rrt"))
         runs = {}
         for params in ({"plan": False}, {"goal_posture": False}, {"null_space": False}, {"circulation": 0.5},
@@ -450,12 +570,11 @@ class TestDamper(unittest.TestCase):
 class TestDisturbance(unittest.TestCase):
     def test_stalled_steps_are_disturbed_deterministically(self):
         # With every arm away from its target counted as stalled (stall_speed huge) and no plan, each
-        # update takes the disturbance path (the law asked again with Algorithm 1's speeds): the mode
-        # says so, the memory is not advanced twice, and two runs are identical.
+        # update takes the disturbance path (Algorithm 1's speeds added to the law's): the mode says
+        # so, and two runs are identical.
         runs = []
         for _ in range(2):
-            sc = crossing(duration=0.5, plan=False, goal_posture=False, watchdog=False, stall_speed=100.0,
-                          watchdog_speed=100.0)
+            sc = crossing(duration=0.5, plan=False, goal_posture=False, watchdog=False, stall_speed=100.0)
             sim = build_simulation(sc)
             m = sim.run()
             runs.append((m, sim.logs()["telemetry"].data(), sim.logs()["plan_status"].data()))
@@ -470,8 +589,3 @@ class TestDisturbance(unittest.TestCase):
         self.assertTrue((status[PLANNING_TIME] > 0.0).all())  # the initialization event's plan, kept
         self.assertEqual((tel[T["update_time_us"]] > 0.0).sum(), round(sc.duration / sc.control_period))
         self.assertEqual(m["min_distance_m"], m2["min_distance_m"])
-        # Every update is "slow" (watchdog_speed huge): the watchdog's timer grows by one control period
-        # per update, not two (the retry starts from the same memory).
-        from systems.vp_apf_plus import TIMER
-        steps = np.diff(status[TIMER])
-        np.testing.assert_allclose(steps[steps > 0], sc.control_period, atol=1e-12)

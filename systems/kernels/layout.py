@@ -92,8 +92,8 @@ class VpApfRecord(NamedTuple):
 # (`VpApfPlusParams`; the switches as 0/1).
 VpApfPlusRecord = NamedTuple("VpApfPlusRecord", [*VpApfRecord.__annotations__.items()] + [
     (name, float) for name in ("posture_gain", "track_error", "path_acceleration", "critical_clearance", "limit_band",
-                               "limit_gain", "circulation", "watchdog_speed", "watchdog_time", "dt", "goal_posture",
-                               "null_space", "watchdog", "damper_rate", "path_speed")])
+                               "limit_gain", "circulation", "dt", "goal_posture", "null_space", "damper_rate",
+                               "path_speed")])
 
 
 @jit
@@ -112,8 +112,7 @@ def read_vp_apf(p):
 def read_vp_apf_plus(p):
     """`VpApfPlusRecord` from its packed values."""
     return VpApfPlusRecord(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13],
-                           p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21], p[22], p[23], p[24], p[25], p[26],
-                           p[27])
+                           p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21], p[22], p[23], p[24])
 
 
 # -- the constant tables -------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """`vp_apf_plus`'s update: VP-APF (Eq 18–23) towards a reference moving along a plan, with null-space
-terms, joint-limit locking, the watchdog's timers, optional circulation, Algorithm 1's disturbance
-and a velocity damper (the law is described in `systems/vp_apf_plus.py`)."""
+terms, joint-limit locking, what the plan's watch needs (the progress, the time off the plan, a
+pair's closeness), optional circulation, Algorithm 1's disturbance and a velocity damper (the law is
+described in `systems/vp_apf_plus.py`)."""
 
 from __future__ import annotations
 
@@ -18,19 +19,25 @@ from systems.kernels.layout import LawKernels, law_tables, read_vp_apf_plus, sta
 from systems.kernels.linalg import add_damped_pinv, dot, dot_n, mat_mat_into, mat_vec, norm, null_space_projector
 
 # plan_status / memory layout (discrete state), then the circulation axes, 3 per (left row, right row).
-# Written by the planning events, never here: PLANNING_TIME (the plans' wall time so far, s), ARRIVAL
-# (when the plan being made takes over, s; inf: none pending), TAKEN (1 from that update until the
-# next supervisory event installs it), OVER_BUDGET (plans whose wall time exceeded plan_budget_s),
-# WORST_PLAN (the longest plan's wall time, s), REQUEST (the planner worker's request being waited for,
-# −1: none) and ASKED_AT (when it was asked for, s). GOALS: the goals of the last update (6, for their
-# speed).
-(S, TIMER, FLAG, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME, ARRIVAL, TAKEN, OVER_BUDGET,
- WORST_PLAN, REQUEST, ASKED_AT, GOALS) = range(17)
+# Written here: S and SPEED (the progress along the plan and its speed), CLOSE (a repelling pair
+# within d + p1), OFF_PLAN (how long the measured posture has been track_error or more from the
+# reference, s) and GOALS (the goals of the last update, 6, for their speed). Written by the
+# planning events, never here: the watchdog's window (WINDOW_T0 its start, s; WINDOW_S0 the progress
+# then; WINDOW_E0 the arms' goal distances then, 2, inf: not yet taken), PLANNING_TIME (the plans'
+# wall time so far, s), ARRIVAL (when the plan being made takes over, s; inf: none pending), TAKEN (1
+# from that update until the next supervisory event installs it), OVER_BUDGET (plans whose wall time
+# exceeded plan_budget_s), WORST_PLAN (the longest plan's wall time, s), REQUEST (the planner worker's
+# request being waited for, −1: none), ASKED_AT (when it was asked for, s) and WATCH_REPLANS (the
+# replans the plan's watch asked for, 2: off the plan, blocked).
+(S, WINDOW_T0, WINDOW_S0, YIELDING, YIELDED, REPLANS, YIELD_T0, CLOSE, SPEED, PLANNING_TIME, ARRIVAL, TAKEN,
+ OVER_BUDGET, WORST_PLAN, REQUEST, ASKED_AT, OFF_PLAN, WATCH_REPLANS) = range(18)
+WINDOW_E0 = WATCH_REPLANS + 2  # each slot from here on holds 2 (the arms, or the watch's reasons) or 6
+GOALS = WINDOW_E0 + 2
 MEMORY = GOALS + 6
 
 
 @jit
-def path_reference(W, E, T, V, targets, shift, q_des, mem_old, mem, track_error, acceleration, dt):
+def path_reference(W, E, T, V, targets, shift, q, mem_old, mem, track_error, acceleration, dt):
     """The reference at progress s along the plan (W: waypoints, E: end-effector positions, T:
     segment times, V: the largest-joint speed allowed at each waypoint, `corner_speeds`), and the
     progress's next value (in mem). `shift` (2, 3) is how far each arm's goal has moved since the plan
@@ -39,7 +46,8 @@ def path_reference(W, E, T, V, targets, shift, q_des, mem_old, mem, track_error,
     plan.
 
     s advances at the segment's speed times the tracking gate (1 − e/track_error), e the largest
-    joint error of the commanded posture, within the path's acceleration: ramped up from the last
+    joint error of the measured posture q (the plan's progress follows the arms, not the command;
+    OFF_PLAN counts how long e ≥ track_error, the reference stopped), within the path's acceleration: ramped up from the last
     speed and down so that it reaches the next waypoint no faster than V there (no velocity steps:
     it stops at the end, and turns a corner slowly enough). Returns (q_ref, p_ref, q̇_ff, on_path);
     at the end q_ref is the last waypoint, p_ref the targets and q̇_ff zero."""
@@ -49,19 +57,20 @@ def path_reference(W, E, T, V, targets, shift, q_des, mem_old, mem, track_error,
         f = s - i
         q_ref = W[i] + f * (W[i + 1] - W[i])
         p_ref = E[i] + f * (E[i + 1] - E[i]) + (s / (K - 1.0)) * shift
-        error = 0.0  # the largest joint error of the commanded posture
+        error = 0.0  # the largest joint error of the measured posture
         step = 0.0  # this segment's largest joint step [rad]
         for j in range(len(q_ref)):
-            error = max(error, abs(q_ref[j] - q_des[j]))
+            error = max(error, abs(q_ref[j] - q[j]))
             step = max(step, abs(W[i + 1, j] - W[i, j]))
         gate = max(0.0, 1.0 - error / track_error)
+        mem[OFF_PLAN] = mem_old[OFF_PLAN] + dt if gate == 0.0 else 0.0
         speed = min(gate * step / T[i], mem_old[SPEED] + acceleration * dt,
                     braking_speed(V[i + 1], (1.0 - f) * step, acceleration, dt))
         mem[SPEED] = speed
         s_dot = speed / max(step, 1e-12)
         mem[S] = min(s + s_dot * dt, K - 1.0)
         return q_ref, p_ref, s_dot * (W[i + 1] - W[i]), True
-    mem[SPEED] = 0.0
+    mem[SPEED] = mem[OFF_PLAN] = 0.0
     return W[K - 1].copy(), targets + shift, np.zeros(W.shape[1]), False
 
 
@@ -202,11 +211,11 @@ def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, V, targets, shift, goal_s
     stall_speed) is drawn for this control step and added before the velocity damper. Returns
     (q̇, the disturbed arms as bits)."""
     p_E, J_E, dist, n_l, p_l, p_r, row_l, row_r = g
-    has_posture, yielding, conflict = plan_flags[0] > 0, plan_flags[1], plan_flags[2] > 0
+    has_posture = plan_flags[0] > 0
     null_space = P.null_space > 0.0
     nv = J_E.shape[2]
 
-    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, V, targets, shift, q_des, mem_old, mem, P.track_error,
+    q_ref, p_ref, qd_ff, on_path = path_reference(W, E, T, V, targets, shift, q, mem_old, mem, P.track_error,
                                                   P.path_acceleration, P.dt)
     v_att, en = np.zeros((2, 3)), np.zeros(2)
     ramp = min(mem_old[S] / (W.shape[0] - 1.0), 1.0) if W.shape[0] > 1 else 1.0
@@ -255,14 +264,8 @@ def vp_apf_plus_law(q, q_des, g, mask, on_ee, W, E, T, V, targets, shift, goal_s
     qd = joint_velocity_within_limits(J_E, J_w, v_att, V_w, beta, posture, qd_ff, q_des, limits.q_lower,
                                       limits.q_upper, null_space, limits.arm_of_v, P.damping)
 
-    # The watchdog (on the undisturbed command): both arms slow, away from their targets (on
-    # conflicting goals only the leader's counts: the follower stops where d allows).
     speed2 = arm_speeds2(qd, limits.arm_of_v)
-    slow = max(speed2[0], speed2[1]) < P.watchdog_speed * P.watchdog_speed
-    away = (en[1 - yielding] if conflict and yielding >= 0 else max(en[0], en[1])) >= P.tol
-    mem[TIMER] = mem_old[TIMER] + P.dt if (slow and away) else 0.0
-    mem[CLOSE] = 1.0 if (m > 0 and d_min - P.d < P.p1) else 0.0
-    mem[FLAG] = 1.0 if (P.watchdog > 0.0 and mem[TIMER] >= P.watchdog_time) else mem_old[FLAG]
+    mem[CLOSE] = 1.0 if (m > 0 and d_min - P.d < P.p1) else 0.0  # for the watchdog (the supervisory event)
 
     v_l, v_r = (V_w[closest], V_w[m + closest]) if closest >= 0 else (np.zeros(3), np.zeros(3))
     write_telemetry(tel, d_min, P.d, keep[closest] if closest >= 0 else -1, p_l, p_r, v_att, v_l, v_r,
