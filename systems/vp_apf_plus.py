@@ -480,13 +480,15 @@ class VpApfPlusController(VpApfController):
         return self._followed(context, mem[TAKEN] > 0.0)
 
     def summary(self, root_context) -> dict:
-        """What the run's JSON reports of this law: the arm that yielded (or None), the replans, the
-        kind of the last plan, the plans' wall time (s) and whether a worker process made them."""
+        """What the run's JSON reports of this law: the arm that yielded (or None), the replans (and
+        those the watch asked for, by reason), the kind of the last plan, the plans' wall time (s) and
+        whether a worker process made them."""
         ctx = self.GetMyContextFromRoot(root_context)
         mem = ctx.get_discrete_state(self._state_index).get_value()[self._memory]
         yielded = int(mem[YIELDED])
         return {"yielded": None if yielded < 0 else self._arms[yielded].name, "replans": int(mem[REPLANS]),
                 "plan": self.plan(ctx).kind, "planning_time_s": round(float(mem[PLANNING_TIME]), 4),
                 "plan_latency": self._P.plan_latency, "planner_worker": self._worker is not None,
-                "plans_over_budget": int(mem[OVER_BUDGET]), "watch_replans": {why: int(mem[WATCH_REPLANS + i]) for i, why in enumerate(WATCH_REASONS)},
+                "plans_over_budget": int(mem[OVER_BUDGET]),
+                "watch_replans": {why: int(mem[WATCH_REPLANS + i]) for i, why in enumerate(WATCH_REASONS)},
                 "longest_plan_s": round(float(mem[WORST_PLAN]), 4)}
