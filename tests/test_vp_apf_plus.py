@@ -339,7 +339,7 @@ class TestWatchdog(unittest.TestCase):
         ctx = law.GetMyMutableContextFromRoot(root)
         sim.simulator.AdvanceTo(0.105)  # the first plan took over (plan_budget_s = 0.1)
         # Force a watchdog alarm with the arms close: the next supervisory update asks for a yield,
-        # which takes over plan_budget_s later (the window's verdict is TestProgress's).
+        # which takes over plan_budget_s later (the window's verdict is TestPlanWatch's).
         mem = law.mutable_state_part(ctx, "plan_status")
         mem[CLOSE] = 1.0
         alarm = iter([True])
