@@ -47,10 +47,11 @@ def path_reference(W, E, T, V, targets, shift, q, mem_old, mem, track_error, acc
 
     s advances at the segment's speed times the tracking gate (1 − e/track_error), e the largest
     joint error of the measured posture q (the plan's progress follows the arms, not the command;
-    OFF_PLAN counts how long e ≥ track_error, the reference stopped), within the path's acceleration: ramped up from the last
-    speed and down so that it reaches the next waypoint no faster than V there (no velocity steps:
-    it stops at the end, and turns a corner slowly enough). Returns (q_ref, p_ref, q̇_ff, on_path);
-    at the end q_ref is the last waypoint, p_ref the targets and q̇_ff zero."""
+    OFF_PLAN counts how long e ≥ track_error, the reference stopped), within the path's
+    acceleration: ramped up from the last speed and down so that it reaches the next waypoint no
+    faster than V there (no velocity steps: it stops at the end, and turns a corner slowly enough).
+    Returns (q_ref, p_ref, q̇_ff, on_path); at the end q_ref is the last waypoint, p_ref the targets
+    and q̇_ff zero."""
     s, K = mem_old[S], W.shape[0]
     if K > 1 and s < K - 1:
         i = int(s)
