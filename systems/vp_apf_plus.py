@@ -88,7 +88,8 @@ class Plan:
     acceleration), the final end-effector targets (2, 3), the goals it was made for, the arm that
     yields (−1: none), whether the goals provably conflict, and which path was found (straight,
     arm_by_arm, rrt; posture: none found, the goal posture is pulled directly; none: no goal
-    posture either, VP-APF's attraction to the goals)."""
+    posture either, VP-APF's attraction to the goals); and the arms' distance at each waypoint
+    (K,; None for a plan of one waypoint), which the watch compares with (`plan_broken`)."""
 
     W: np.ndarray
     E: np.ndarray
@@ -99,6 +100,7 @@ class Plan:
     yielding: int
     conflict: bool
     kind: str
+    clearance: np.ndarray | None = None
 
     table: np.ndarray = field(init=False, repr=False)  # derived: the compiled update's `plan` (pack_plan)
 
@@ -175,16 +177,18 @@ class VpApfPlusController(VpApfController):
         dq = np.abs(np.diff(W, axis=0)).max(axis=1) if len(W) > 1 else np.zeros(0)
         dx = np.linalg.norm(np.diff(E, axis=0), axis=2).max(axis=1) if len(W) > 1 else np.zeros(0)
         # The end-effector speed: path_speed near the other arm, path_speed_far where both ends of a
-        # segment are beyond the influence distance (SceneGraph's distance at each waypoint).
+        # segment are beyond the influence distance (the planner's distance at each waypoint).
+        clearance = None
         if len(W) > 1 and self._planner is not None:
-            far = np.array([self._planner.distance(q) > self._d + self._p1 for q in W])
+            clearance = np.array([self._planner.distance(q) for q in W])
+            far = clearance > self._d + self._p1
             v_ee = np.where(far[:-1] & far[1:], P.path_speed_far, P.path_speed)
         else:
             v_ee = P.path_speed
         T = np.maximum(np.maximum(dq / P.path_joint_speed, dx / v_ee), 1e-6)
         V = corner_speeds(W, P.path_acceleration, self._dt)
         return Plan(W, E, T, V, np.asarray(targets, dtype=float), np.asarray(goals, dtype=float), yielding,
-                    conflict, kind)
+                    conflict, kind, clearance)
 
     def _plans(self) -> bool:
         """Whether this law makes plans at all (a planner, and a component that uses one)."""
@@ -340,9 +344,8 @@ class VpApfPlusController(VpApfController):
         """The law's memory as `plan` starts at time t with the arms at q: its progress from the
         waypoint nearest q (the arms moved while it was made), the watch, the watchdog's window (its
         goal distances taken at the next supervisory tick) and the yield."""
-        mem[S] = mem[WINDOW_S0] = float(np.argmin(np.abs(plan.W - q).max(axis=1)))
+        mem[S] = float(np.argmin(np.abs(plan.W - q).max(axis=1)))
         mem[OFF_PLAN] = 0.0
-        mem[WINDOW_T0] = t
         mem[ARRIVAL] = mem[WINDOW_E0] = mem[WINDOW_E0 + 1] = math.inf
         mem[YIELDING] = plan.yielding
         if plan.yielding >= 0:
@@ -400,10 +403,10 @@ class VpApfPlusController(VpApfController):
         K, s = len(plan.W), mem[S]
         if K < 2 or s >= K - 1:
             return None
-        ahead = plan.W[int(s) + 1:int(s) + 1 + WATCH_AHEAD]
+        ahead = slice(int(s) + 1, int(s) + 1 + WATCH_AHEAD)
         deviation = q - self.reference_posture(plan, s)
-        moved = min(self._planner.distance(w + deviation) for w in ahead)
-        return "blocked" if moved < self._d <= min(self._planner.distance(w) for w in ahead) else None
+        moved = min(self._planner.distance(w + deviation) for w in plan.W[ahead])
+        return "blocked" if moved < self._d <= plan.clearance[ahead].min() else None
 
     def _supervise(self, context, state):
         """10 Hz: install a plan that took over since the last tick (or takes over now); with no plan
@@ -428,7 +431,8 @@ class VpApfPlusController(VpApfController):
         goals = self._goals_now(context)
         q = self._state_port.Eval(context)[:self._nq]
         x = state.get_discrete_state().get_vector(self._state_index).get_value()
-        en = x[self._parts["telemetry"].start + TEL_GOAL_ERROR:][:2]  # the last update's goal distances
+        telemetry = x[self._parts["telemetry"]]
+        en = telemetry[TEL_GOAL_ERROR:TEL_GOAL_ERROR + 2]  # the last update's goal distances
         new, leader = None, None
         if np.abs(goals - plan.goals).max() > P.replan_distance:
             new = "goals"
