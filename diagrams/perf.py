@@ -8,7 +8,12 @@ robot's crossing task, `scenario_of`), in one process, after a warm-up, repeated
   4. vp_apf_plus's update ≤ 1.5 × vp_apf's (its components cost at most half of the law again);
   5. with `--robot`: each law's update on the robot ≤ 1.5 × the same law's on the paper arm, both on
      the benchmark's crossing task 0 of seed 0 of their own workspace, timed in the same repeats
-     (`paper_arm[...]`);
+     (`paper_arm[...]`), the paper arm's joints driven by the controller the robot's task runs
+     (`pid_mode`, `paper_arm_pid_mode`). The joint controller between two updates sets how cold the
+     caches are when one starts: on this machine computed torque (Drake's InverseDynamicsController,
+     every Panda task's) makes the same update on the same arm 1.5× slower than the apparent-inertia
+     PIDs do, which is the station's cost and not the law's. `split.step_vp_apf_over_paper_arm_own_pid`
+     (not a target) is the ratio against the paper arm on its own PIDs (`paper_arm_own_pid[vp_apf]`);
   6. vp_apf_plus's first plan on the benchmark's crossing and conflicting tasks (`diagrams.plan_timing`,
      on the robot's own workspace with `--robot`): median ≤ 20 ms, p99 ≤ 100 ms; with `--ompl`, our
      RRT-Connect against OMPL's on the same postures.
@@ -32,6 +37,7 @@ Timings are measurements of this machine and are never asserted in a test.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import platform
@@ -52,6 +58,7 @@ RUNS = PERF_METHODS + tuple(VARIANTS) + (REPLAY, FLOOR)
 # With `--robot`: the laws on the paper arm's own crossing task 0 of seed 0, timed in the same repeats
 # (the robot's update cost against the paper arm's, on the same task family and the same machine state).
 PAPER_ARM = {f"paper_arm[{m}]": m for m in ("vp_apf", "t_apf", "vp_apf_plus")}
+PAPER_ARM_OWN_PID = "paper_arm_own_pid[vp_apf]"  # where the robot's joint controller is not the paper arm's
 
 
 def scenario_of(name: str = "paper", robot: str | None = None):
@@ -71,10 +78,19 @@ def crossing_task_0(robot: str | None):
     return task_scenario(base, task, "vp_apf")
 
 
+def paper_arm_reference(pid_mode: str):
+    """(the paper arm's crossing task 0 of seed 0 with its joints on `pid_mode`, the robot's joint
+    controller (target 5's reference); the same task on the paper arm's own controller where that
+    differs, else None)."""
+    own = crossing_task_0(None)
+    _, own_mode = _record_vp_apf(own, duration=0.05)
+    paper_arm = copy.deepcopy(own)
+    paper_arm.pid.mode = pid_mode
+    return paper_arm, (own if own_mode != pid_mode else None)
+
+
 def _one(scenario, which: str, duration: float | None = None, recorded=None) -> dict:
     """The metrics of one of RUNS (`which`) on `scenario` (a Scenario, not changed)."""
-    import copy
-
     from diagrams.simulation import build_replay, run
     sc = copy.deepcopy(scenario)
     if which == REPLAY:
@@ -136,18 +152,17 @@ def _stats(xs) -> dict:
             "max": round(float(a.max()), 4), "runs": [round(float(x), 4) for x in a]}
 
 
-def _record_vp_apf(scenario):
-    """(times, desired states) of one vp_apf run: the motion `replay[vp_apf]` repeats."""
-    import copy
-
+def _record_vp_apf(scenario, duration: float | None = None):
+    """((times, desired states), pid_mode) of one vp_apf run (for `duration`, default the
+    scenario's): the motion `replay[vp_apf]` repeats, and the joint controller the station chose."""
     from diagrams.simulation import run
     sc = copy.deepcopy(scenario)
     sc.method = "vp_apf"
 
     def desired(sim, metrics):
         log = sim.logs()["desired"]
-        return np.array(log.sample_times()), np.array(log.data())
-    return run(sc, then=desired)
+        return (np.array(log.sample_times()), np.array(log.data())), metrics["pid_mode"]
+    return run(sc, duration=duration, then=desired)
 
 
 def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, robot: str | None = None,
@@ -156,11 +171,15 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, ro
     first plan on `plans` tasks of each planned family and seed (0: not timed)."""
     name = scenario if robot is None else f"crossing task 0 of seed 0 on {robot}"
     scenario = scenario_of(scenario, robot)
-    recorded = _record_vp_apf(scenario)
+    recorded, pid_mode = _record_vp_apf(scenario)
     jobs = {m: (scenario, m) for m in RUNS}
+    paper_arm_mode = None
     if robot is not None:
-        paper_arm = crossing_task_0(None)
+        paper_arm, own = paper_arm_reference(pid_mode)
+        paper_arm_mode = paper_arm.pid.mode
         jobs.update({label: (paper_arm, m) for label, m in PAPER_ARM.items()})
+        if own is not None:
+            jobs[PAPER_ARM_OWN_PID] = (own, "vp_apf")
     labels = tuple(jobs)
     for sc, m in jobs.values():  # warm-up: imports, first-call costs, caches
         _one(sc, m, duration=0.5, recorded=recorded)
@@ -175,10 +194,12 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, ro
                 sc, m = jobs[label]
                 runs[label].append(_one(sc, m, recorded=recorded))
                 shown.update(1)
-    out = {"scenario": name, "robot": robot or "paper", "repeat": repeat,
+    out = {"scenario": name, "robot": robot or "paper", "repeat": repeat, "pid_mode": pid_mode,
            "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version()},
            "methods": {}}
+    if paper_arm_mode is not None:
+        out["paper_arm_pid_mode"] = paper_arm_mode
     for m, rs in runs.items():
         out["methods"][m] = {
             "wall_time_s": _stats([r["wall_time_s"] for r in rs]),
@@ -231,6 +252,9 @@ def run_perf(repeat: int = 5, scenario: str = "paper", progress: bool = True, ro
         # How much the machine drifted: the slowest over the fastest of `hold`'s repeats.
         "hold_wall_max_over_min": round(ho["wall_time_s"]["max"] / ho["wall_time_s"]["min"], 3),
     }
+    if PAPER_ARM_OWN_PID in M:  # the robot's update against the paper arm's on its own PIDs (target 5's note)
+        out["split"]["step_vp_apf_over_paper_arm_own_pid"] = round(
+            vp["step_median_us"]["median"] / M[PAPER_ARM_OWN_PID]["step_median_us"]["median"], 3)
     return out
 
 

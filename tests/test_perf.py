@@ -3,6 +3,7 @@ never asserted)."""
 
 import unittest
 
+import numpy as np
 import pytest
 
 from diagrams import perf
@@ -49,11 +50,25 @@ class TestPerf(unittest.TestCase):
                 for key in ("q0_left", "q0_right", "goal_left", "goal_right"):
                     np.testing.assert_allclose(getattr(timed, key), getattr(builtin, key), atol=5e-5)  # the file's rounding
 
+    def test_the_paper_arms_reference_runs_the_robots_joint_controller(self):
+        # The joint controller between two updates sets how cold the caches are when one starts: a
+        # robot's update is compared with the paper arm's on the same controller.
+        paper_arm, own = perf.paper_arm_reference("inverse_dynamics")
+        self.assertEqual(paper_arm.pid.mode, "inverse_dynamics")
+        _, mode = perf._record_vp_apf(paper_arm, duration=0.05)
+        self.assertEqual(mode, "inverse_dynamics")
+        self.assertIsNotNone(own)
+        _, own_mode = perf._record_vp_apf(own, duration=0.05)
+        self.assertEqual(own_mode, "apparent_inertia")
+        np.testing.assert_array_equal(paper_arm.goal_left, own.goal_left)
+        same, none = perf.paper_arm_reference("apparent_inertia")
+        self.assertIsNone(none)
+
     @pytest.mark.slow
     def test_floor_instrument_follows_vp_apfs_motion(self):
         # The floor replays vp_apf's desired state: the same motion, hence the same distances.
         paper = perf.scenario_of("paper")
-        rec = perf._record_vp_apf(paper)
+        rec, _ = perf._record_vp_apf(paper)
         floor = perf._one(paper, perf.FLOOR, duration=2.0, recorded=rec)
         from diagrams.scenario import load_scenario
         from diagrams.simulation import build_simulation
