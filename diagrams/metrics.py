@@ -49,7 +49,7 @@ def _realtime(sim) -> dict:
     if monitor is None:
         return {"realtime_rate": None, "missed_control_periods": None, "worst_lateness_s": None}
     return {"realtime_rate": sim.scenario.simulator_config.target_realtime_rate,
-            **monitor.summary(sim.simulator.get_context())}
+            **monitor.summary(sim.simulator.get_context()), "paced_on": sim.paced_on}
 
 
 def _law_summary(sim) -> dict:

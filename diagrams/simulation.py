@@ -17,6 +17,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.controllers import add_controller
 from diagrams.metrics import compute_metrics
+from diagrams.realtime import paced_loop
 from diagrams.scenario import Scenario, ScenarioError, SimulationError
 from diagrams.station import DualArmStation, add_dual_arm_station
 
@@ -90,6 +91,7 @@ class Simulation:
     simulator: Simulator
     visualizer: object = None
     _ee: dict = field(default=None, init=False, repr=False)  # `ee_positions`, once per run
+    paced_on: dict = field(default=None, init=False)  # a paced run's CPU and scheduler (`paced_loop`)
 
     def run(self, duration: float | None = None) -> dict:
         """Advance to `duration` (the scenario's by default) and return the run's metrics."""
@@ -103,9 +105,11 @@ class Simulation:
                 gc.collect()
                 gc.freeze()
             try:
-                self.simulator.Initialize()
-                t0 = time.perf_counter()
-                self.simulator.AdvanceTo(duration)
+                # Paced: on a CPU of its own at a real-time priority where granted (`diagrams.realtime`).
+                with paced_loop() if paced else contextlib.nullcontext() as self.paced_on:
+                    self.simulator.Initialize()
+                    t0 = time.perf_counter()
+                    self.simulator.AdvanceTo(duration)
             except RuntimeError as e:
                 raise SimulationError(self._failure(e)) from None
             finally:

@@ -5,8 +5,9 @@ The worker process builds the same law from the same scenario (sent as YAML, `ya
 answers each request (id, q, goals, attempt, the leader of a yield) with (id, the Plan, its wall
 time). The law keeps the id of the request it waits for in its Context; an answer waits in the
 worker's mailbox, as an LCM message waits in its subscription, until the law's next poll collects it
-(`VpApfPlusController`). The process runs at a lower priority than the control loop (nice +5), and
-ends with the law's simulation (`close`), or with this process.
+(`VpApfPlusController`). The process runs at a lower priority than the control loop (nice +5), on
+the CPUs the paced loop leaves it (`diagrams.realtime`), and ends with the law's simulation
+(`close`), or with this process.
 """
 
 from __future__ import annotations
@@ -24,14 +25,16 @@ class PlannerWorkerError(RuntimeError):
     pass
 
 
-def _serve(conn, scenario_yaml: str) -> None:
-    """The worker process: build the law, say ready, answer requests until None (or the pipe closes)."""
+def _serve(conn, scenario_yaml: str, cpus: set[int]) -> None:
+    """The worker process, on `cpus`: build the law, say ready, answer requests until None (or the
+    pipe closes)."""
     import logging
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C of the run is the run's to handle; close() ends this
     logging.getLogger("drake").setLevel(logging.ERROR)
     try:
         os.nice(5)
+        os.sched_setaffinity(0, cpus)
     except OSError:
         pass
     try:
@@ -70,7 +73,9 @@ class PlannerWorker:
     def __init__(self, scenario_yaml: str):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child, scenario_yaml), daemon=True, name="planner")
+        from diagrams.realtime import other_cpus  # the paced loop keeps a CPU of its own
+        self._process = ctx.Process(target=_serve, args=(child, scenario_yaml, other_cpus()), daemon=True,
+                                    name="planner")
         self._process.start()
         child.close()
         self._next_id = 0

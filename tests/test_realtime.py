@@ -44,5 +44,31 @@ class TestRealtime(unittest.TestCase):
         self.assertGreaterEqual(m["missed_control_periods"], 10)
 
 
+class TestPacedLoop(unittest.TestCase):
+    def test_the_paced_loop_has_a_cpu_of_its_own_and_says_its_scheduler(self):
+        import os
+
+        from diagrams.realtime import control_cpu, other_cpus, paced_loop
+        before, cpu = (os.sched_getaffinity(0), os.sched_getscheduler(0)), control_cpu()
+        with paced_loop() as got:
+            if cpu is None:  # a machine with one CPU: nothing to pin
+                self.assertIsNone(got["cpu"])
+            else:
+                self.assertEqual(got["cpu"], cpu)
+                self.assertEqual(os.sched_getaffinity(0), {cpu})
+            if got["scheduler"].startswith("SCHED_FIFO"):  # granted (root): it is what the thread runs at
+                self.assertEqual(os.sched_getscheduler(0), os.SCHED_FIFO)
+            else:
+                self.assertIn("not permitted", got["scheduler"])
+        self.assertEqual((os.sched_getaffinity(0), os.sched_getscheduler(0)), before)
+        if control_cpu() is not None:
+            self.assertNotIn(control_cpu(), other_cpus())  # the planner worker's
+
+    @pytest.mark.slow
+    def test_a_paced_run_reports_where_it_ran(self):
+        m = build_simulation(crossing("vp_apf", 0.2)).run()
+        self.assertIn("scheduler", m["paced_on"])
+
+
 if __name__ == "__main__":
     unittest.main()
