@@ -490,14 +490,17 @@ def run_lcm_cli(args, role: str) -> int:
         part.plant.SetPositions(part.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), part.q0)
     else:
         meter.watch_publishes(simulator, part.statuses, sc.control_period)
-    stopped = False
+    stopped, paced_on = False, None
+    from diagrams.realtime import first_cpu, paced_loop
     try:
-        simulator.Initialize()
-        if role == "driver":
-            lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period)
-        else:  # wake STATUS_LEAD before each status read, run on past the command's publish
-            lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period,
-                                    lead=2 * lcm_robot.STATUS_LEAD, after=lcm_robot.PUBLISH_DELAY)
+        # Each side on a CPU of its own at a real-time priority where granted (`diagrams.realtime`).
+        with paced_loop(first_cpu() if role == "driver" else "control") as paced_on:
+            simulator.Initialize()
+            if role == "driver":
+                lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period)
+            else:  # each step as its statuses arrive, run on past the command's publish
+                lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period,
+                                        after=lcm_robot.PUBLISH_DELAY, fresh=meter.take_fresh)
     except KeyboardInterrupt:
         stopped = True
     if hasattr(part, "law") and hasattr(part.law, "close_worker"):
@@ -508,7 +511,8 @@ def run_lcm_cli(args, role: str) -> int:
     if role == "driver":
         m = {"role": "driver", "sim_time_s": round(root.get_time(), 6), "stopped": stopped,
              "commands": {a: {"received": len(meter.arrivals[a]), "lost": lost[a],
-                              **part.command_input.counts(root)[a]} for a in arms}, **lateness}
+                              **part.command_input.counts(root)[a]} for a in arms}, **lateness,
+             "paced_on": paced_on}
         print(f"driver: {root.get_time():.2f} s at real-time rate 1, {lateness['missed_control_periods']} control "
               f"periods late (worst {lateness['worst_lateness_s'] * 1e3:.1f} ms); commands "
               + ", ".join(f"{a}: {c['received']} received, {c['lost']} lost, {c['refused']} refused"
@@ -517,7 +521,7 @@ def run_lcm_cli(args, role: str) -> int:
             _write_json(args.json, m)
         return 130 if stopped else 0
     m = {**lcm_robot.control_metrics(part, root, sc), **lateness, "stopped": stopped,
-         "latency_ms": meter.latency_ms(), "statuses_lost": lost}
+         "latency_ms": meter.latency_ms(), "statuses_lost": lost, "paced_on": paced_on}
     d = m["min_distance_m"]
     print(f"control: {sc.method} on {sc.description or 'custom'} over LCM, {m['sim_time_s']:.2f} s"
           + (", stopped by Ctrl-C" if stopped else ""))

@@ -42,6 +42,32 @@ PUBLISH_DELAY = 1e-4  # [s] each command is published this long after the law's 
 # the update's own time would be handled before it, carrying the previous period's command)
 
 
+def received(lcm_type):
+    """`lcm_type` (an lcm-gen Python message class) as the value a Python LcmSubscriberSystem holds:
+    each message is decoded once, into a new object that nothing writes to, so its copies can share it.
+    The framework copies an abstract value at every unrestricted update (Python's deepcopy, for a
+    Python value: 0.17 ms for one `lcmt_panda_status` of 7 joints, six of them a millisecond with two
+    arms, most of the controller's step); a received message is copied as a reference instead."""
+
+    class Received(lcm_type):
+        __slots__ = ()
+
+        @staticmethod
+        def decode(data):
+            message = lcm_type.decode(data)
+            message.__class__ = Received
+            return message
+
+        def __copy__(self):
+            return self
+
+        def __deepcopy__(self, memo):
+            return self
+
+    Received.__name__ = Received.__qualname__ = f"Received_{lcm_type.__name__}"
+    return Received
+
+
 def channel(pattern: str, arm: str) -> str:
     return pattern.format(arm=arm.upper())
 
@@ -251,7 +277,7 @@ def build_driver(builder: DiagramBuilder, scenario: Scenario, lcm) -> DualArmSta
     for arm in station.arms:
         n = len(arm.q_indices)
         sub = builder.AddNamedSystem(f"command_subscriber_{arm.name}", LcmSubscriberSystem.Make(
-            channel(P.command_channel, arm.name), lcmt_panda_command, lcm))
+            channel(P.command_channel, arm.name), received(lcmt_panda_command), lcm))
         builder.Connect(sub.get_output_port(), commands.GetInputPort(f"command_{arm.name}"))
         sender = builder.AddNamedSystem(f"status_sender_{arm.name}", PandaStatusSender(n))
         for port, source, rows in (("position_measured", station.state_output, arm.q_indices),
@@ -299,7 +325,7 @@ def build_control(builder: DiagramBuilder, scenario: Scenario, lcm) -> LcmContro
         arms, q0, P.status_period, P.status_timeout, offset=P.status_period - STATUS_LEAD))
     for arm in arms:
         sub = builder.AddNamedSystem(f"status_subscriber_{arm.name}", LcmSubscriberSystem.Make(
-            channel(P.status_channel, arm.name), lcmt_panda_status, lcm))
+            channel(P.status_channel, arm.name), received(lcmt_panda_status), lcm))
         builder.Connect(sub.get_output_port(), statuses.GetInputPort(f"status_{arm.name}"))
     to_pose = builder.AddNamedSystem("to_pose", MultibodyPositionToGeometryPose(plant, input_multibody_state=True))
     builder.Connect(statuses.GetOutputPort("estimated_state"), to_pose.get_input_port())
@@ -377,9 +403,22 @@ class MessageMeter:
     def __init__(self, lcm, channels: dict):
         self.arrivals = {arm: {} for arm in channels}
         self.published = {}  # control step -> (wall time, the utime of each arm's status used)
+        self._heard = {arm: 0 for arm in channels}  # messages dispatched, per arm
+        self._taken = dict(self._heard)  # `heard` at the last `take_fresh`
         for arm, ch in channels.items():
-            lcm.Subscribe(ch, lambda data, arm=arm: self.arrivals[arm].setdefault(struct.unpack_from(">q", data, 8)[0],
-                                                                                   time.perf_counter()))
+            lcm.Subscribe(ch, lambda data, arm=arm: self._arrived(arm, data))
+
+    def _arrived(self, arm: str, data: bytes) -> None:
+        self.arrivals[arm].setdefault(struct.unpack_from(">q", data, 8)[0], time.perf_counter())
+        self._heard[arm] += 1
+
+    def take_fresh(self) -> bool:
+        """Whether every arm's channel has dispatched a message since the last call that returned
+        True (the controller's step is then due: `advance_paced`'s `fresh`)."""
+        if any(self._heard[a] == self._taken[a] for a in self._heard):
+            return False
+        self._taken = dict(self._heard)
+        return True
 
     def lost(self, period: float) -> dict:
         """Per arm: the messages missing between its first and its last (utimes every `period`)."""
@@ -418,22 +457,42 @@ class MessageMeter:
                 "max": round(float(lat.max()), 3), "commands": len(lat)}
 
 
-def advance_paced(simulator, lcm, duration: float, period: float, *, lead: float = 0.0, after: float = 0.0) -> None:
+def _dispatch_until(lcm, deadline: float, done=None) -> None:
+    """Handle `lcm`'s messages as they arrive until the wall clock reaches `deadline`, or until
+    `done()` (where given) says so."""
+    while (remaining := deadline - time.perf_counter()) > 0.0:
+        if done is not None and done():
+            return
+        if remaining > 1e-3:
+            lcm.HandleSubscriptions(int(remaining * 1e3))  # returns at the first message
+        else:
+            lcm.HandleSubscriptions(0)
+            time.sleep(min(remaining, 5e-5))
+
+
+def advance_paced(simulator, lcm, duration: float, period: float, *, lead: float = 0.0, after: float = 0.0,
+                  fresh=None) -> None:
     """Advance `simulator` to `duration` at real-time rate 1.0, dispatching `lcm`'s messages while it
     waits. Drake's own pacing (`set_target_realtime_rate`) sleeps between steps, so a message that
     arrives during a sleep waits for the step after the next; here every `period`, the simulator
     waits (handling each message as it arrives) until `lead` before the period's instant by the wall
     clock, then runs to `after` it (the controller: the statuses read, the law's update and the
-    command published, at once)."""
+    command published, at once).
+
+    With `fresh` (a callable: whether a new status of every arm has arrived since the last step,
+    `MessageMeter.take_fresh`) the steps follow the robot's statuses instead, as a robot's control
+    callback runs on each state it receives: a step runs as soon as its statuses are in, within a
+    period either side of its instant by the wall clock (never sooner, whatever arrives; never later
+    without them: a silent robot, and the controller's timeout holds), so that a command is computed
+    from a status that has just arrived, not from one that waited up to a period for the
+    controller's own clock."""
     start = time.perf_counter()
     k = round(simulator.get_context().get_time() / period)
+    window = period if fresh is not None else 0.0
     while simulator.get_context().get_time() < duration - 1e-12:
         k += 1
-        due = start + k * period - lead
-        while (remaining := due - time.perf_counter()) > 0.0:
-            if remaining > 1e-3:
-                lcm.HandleSubscriptions(int(remaining * 1e3))  # returns at the first message
-            else:
-                lcm.HandleSubscriptions(0)
-                time.sleep(min(remaining, 1e-4))
+        instant = start + k * period - lead
+        _dispatch_until(lcm, instant - window)
+        if fresh is not None:
+            _dispatch_until(lcm, instant + window, fresh)
         simulator.AdvanceTo(min(k * period + after, duration))

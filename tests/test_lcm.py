@@ -61,6 +61,66 @@ class Lockstep:
         return system.GetOutputPort(name).Eval(system.GetMyContextFromRoot(simulator.get_context()))
 
 
+class TestPacing(unittest.TestCase):
+    def test_a_received_message_is_decoded_once_and_shared_by_its_copies(self):
+        import copy
+
+        from diagrams.lcm_robot import received
+        m = lcmt_panda_status()
+        m.utime, m.num_joints = 7, 2
+        for f in ("joint_position", "joint_velocity", "joint_position_desired", "joint_velocity_desired",
+                  "joint_acceleration_desired", "joint_torque", "joint_torque_desired", "joint_torque_external"):
+            setattr(m, f, [0.5, -1.0])
+        got = received(lcmt_panda_status).decode(m.encode())
+        self.assertIsInstance(got, lcmt_panda_status)
+        self.assertEqual((got.utime, list(got.joint_position)), (7, [0.5, -1.0]))
+        self.assertIs(copy.deepcopy(got), got)  # the framework's copies of the subscriber's value
+        self.assertIsNot(copy.deepcopy(m), m)  # where a plain message is copied field by field
+
+    def test_fresh_means_every_arm_has_a_new_message(self):
+        from diagrams.lcm_robot import MessageMeter
+        lcm = DrakeLcm("memq://")
+        meter = MessageMeter(lcm, {"left": "S_LEFT", "right": "S_RIGHT"})
+        status = lcmt_panda_status()
+
+        def send(ch, utime):
+            status.utime = utime
+            lcm.Publish(ch, status.encode())
+            lcm.HandleSubscriptions(0)
+        self.assertFalse(meter.take_fresh())
+        send("S_LEFT", 1)
+        self.assertFalse(meter.take_fresh())  # the right arm's is not in yet
+        send("S_RIGHT", 1)
+        self.assertTrue(meter.take_fresh())
+        self.assertFalse(meter.take_fresh())  # taken
+        send("S_RIGHT", 2)
+        send("S_LEFT", 2)
+        self.assertTrue(meter.take_fresh())
+
+    def test_steps_follow_the_statuses_within_a_period_of_their_instant(self):
+        """advance_paced with `fresh`: a step runs when its statuses are in, never more than a period
+        before its instant (statuses always in: the run ends a period early), and with none it keeps
+        the clock (a period late at most)."""
+        from pydrake.systems.primitives import ConstantVectorSource
+
+        from diagrams.lcm_robot import advance_paced
+        period, duration = 0.05, 0.5
+        for name, fresh, lo, hi in (("always", lambda: True, duration - period, duration - 0.5 * period),
+                                    ("never", lambda: False, duration, None)):
+            with self.subTest(name):
+                b = DiagramBuilder()
+                b.AddSystem(ConstantVectorSource([0.0]))
+                simulator = Simulator(b.Build())
+                simulator.Initialize()
+                t0 = time.perf_counter()
+                advance_paced(simulator, DrakeLcm("memq://"), duration, period, fresh=fresh)
+                wall = time.perf_counter() - t0
+                self.assertAlmostEqual(simulator.get_context().get_time(), duration, delta=1e-12)
+                self.assertGreaterEqual(wall, lo - 1e-3)
+                if hi is not None:  # ahead of the clock by the window: its statuses were in
+                    self.assertLess(wall, hi)
+
+
 class TestLockstep(unittest.TestCase):
     @pytest.mark.slow
     def test_the_crossing_task_over_lcm_has_the_closed_loops_outcome(self):
