@@ -271,7 +271,8 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "pid_unstable": metrics["pid_unstable"],
             "goal_error_m": metrics["goal_error_m"],
             **({"missed_control_periods": metrics["missed_control_periods"],
-                "worst_lateness_s": metrics["worst_lateness_s"], "planner_worker": metrics.get("planner_worker")}
+                "worst_lateness_s": metrics["worst_lateness_s"], "planner_worker": metrics.get("planner_worker"),
+                "paced_on": metrics.get("paced_on")}
                if metrics.get("realtime_rate") else {})}
 
 

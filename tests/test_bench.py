@@ -155,6 +155,7 @@ class TestRealtimeBench(unittest.TestCase):
         r, s = paced["tasks"][0], simulated["tasks"][0]
         self.assertIsInstance(r["missed_control_periods"], int)
         self.assertTrue(r["planner_worker"])
+        self.assertIn("scheduler", r["paced_on"])  # where it ran (diagrams.realtime)
         self.assertNotIn("missed_control_periods", s)
         self.assertEqual(set(paced["methods"]["vp_apf_plus"]), {"crossing"})
         self.assertIsNotNone(paced["methods"]["vp_apf_plus"]["crossing"]["missed_control_periods"])
