@@ -40,7 +40,7 @@ def other_cpus() -> set[int]:
 def paced_loop(cpu: int | None | str = "control"):
     """Within the block the calling thread runs on `cpu` alone (default `control_cpu`; None: where
     it ran), at SCHED_FIFO CONTROL_PRIORITY where permitted (root, CAP_SYS_NICE or an rtprio
-    limit); both are undone after. Yields what it got, for the run's JSON: {"cpu": int | None,
+    limit) and the process may run on more than one CPU; both are undone after. Yields what it got, for the run's JSON: {"cpu": int | None,
     "scheduler": "SCHED_FIFO 50" or "SCHED_OTHER (…why)"}."""
     affinity, got = os.sched_getaffinity(0), {"cpu": None, "scheduler": "SCHED_OTHER"}
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
@@ -48,11 +48,14 @@ def paced_loop(cpu: int | None | str = "control"):
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
         got["cpu"] = cpu
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(CONTROL_PRIORITY))
-        got["scheduler"] = f"SCHED_FIFO {CONTROL_PRIORITY}"
-    except (PermissionError, OSError) as e:
-        got["scheduler"] = f"SCHED_OTHER (SCHED_FIFO not permitted: {e.strerror or e})"
+    if len(affinity) < 2:  # a loop that fell behind would leave the machine nothing else to run
+        got["scheduler"] = "SCHED_OTHER (one CPU: SCHED_FIFO not asked for)"
+    else:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(CONTROL_PRIORITY))
+            got["scheduler"] = f"SCHED_FIFO {CONTROL_PRIORITY}"
+        except (PermissionError, OSError) as e:
+            got["scheduler"] = f"SCHED_OTHER (SCHED_FIFO not permitted: {e.strerror or e})"
     try:
         yield got
     finally:

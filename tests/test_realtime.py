@@ -59,7 +59,7 @@ class TestPacedLoop(unittest.TestCase):
             if got["scheduler"].startswith("SCHED_FIFO"):  # granted (root): it is what the thread runs at
                 self.assertEqual(os.sched_getscheduler(0), os.SCHED_FIFO)
             else:
-                self.assertIn("not permitted", got["scheduler"])
+                self.assertRegex(got["scheduler"], "not permitted|one CPU")
         self.assertEqual((os.sched_getaffinity(0), os.sched_getscheduler(0)), before)
         if control_cpu() is not None:
             self.assertNotIn(control_cpu(), other_cpus())  # the planner worker's
