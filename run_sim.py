@@ -491,10 +491,10 @@ def run_lcm_cli(args, role: str) -> int:
     else:
         meter.watch_publishes(simulator, part.statuses, sc.control_period)
     stopped, paced_on = False, None
-    from diagrams.realtime import first_cpu, paced_loop
+    from diagrams.realtime import control_cpu, first_cpu, paced_loop
     try:
         # Each side on a CPU of its own at a real-time priority where granted (`diagrams.realtime`).
-        with paced_loop(first_cpu() if role == "driver" else "control") as paced_on:
+        with paced_loop(first_cpu() if role == "driver" else control_cpu()) as paced_on:
             simulator.Initialize()
             if role == "driver":
                 lcm_robot.advance_paced(simulator, lcm, sc.duration, sc.lcm.status_period)

@@ -45,9 +45,9 @@ PUBLISH_DELAY = 1e-4  # [s] each command is published this long after the law's 
 def received(lcm_type):
     """`lcm_type` (an lcm-gen Python message class) as the value a Python LcmSubscriberSystem holds:
     each message is decoded once, into a new object that nothing writes to, so its copies can share it.
-    The framework copies an abstract value at every unrestricted update (Python's deepcopy, for a
-    Python value: 0.17 ms for one `lcmt_panda_status` of 7 joints, six of them a millisecond with two
-    arms, most of the controller's step); a received message is copied as a reference instead."""
+    The framework copies abstract values while it steps (Python's deepcopy, for a Python value: 0.17 ms
+    for one `lcmt_panda_status` of 7 joints; a profile counted six a step with two arms, most of the
+    controller's step); a received message is copied as a reference instead."""
 
     class Received(lcm_type):
         __slots__ = ()
@@ -470,13 +470,12 @@ def _dispatch_until(lcm, deadline: float, done=None) -> None:
             time.sleep(min(remaining, 5e-5))
 
 
-def advance_paced(simulator, lcm, duration: float, period: float, *, lead: float = 0.0, after: float = 0.0,
-                  fresh=None) -> None:
+def advance_paced(simulator, lcm, duration: float, period: float, *, after: float = 0.0, fresh=None) -> None:
     """Advance `simulator` to `duration` at real-time rate 1.0, dispatching `lcm`'s messages while it
     waits. Drake's own pacing (`set_target_realtime_rate`) sleeps between steps, so a message that
     arrives during a sleep waits for the step after the next; here every `period`, the simulator
-    waits (handling each message as it arrives) until `lead` before the period's instant by the wall
-    clock, then runs to `after` it (the controller: the statuses read, the law's update and the
+    waits (handling each message as it arrives) until the period's instant by the wall clock, then
+    runs to `after` it (the controller: the statuses read, the law's update and the
     command published, at once).
 
     With `fresh` (a callable: whether a new status of every arm has arrived since the last step,
@@ -491,7 +490,7 @@ def advance_paced(simulator, lcm, duration: float, period: float, *, lead: float
     window = period if fresh is not None else 0.0
     while simulator.get_context().get_time() < duration - 1e-12:
         k += 1
-        instant = start + k * period - lead
+        instant = start + k * period
         _dispatch_until(lcm, instant - window)
         if fresh is not None:
             _dispatch_until(lcm, instant + window, fresh)

@@ -16,18 +16,22 @@ import os
 CONTROL_PRIORITY = 50  # SCHED_FIFO priority of the paced loop (1–99; the kernel's own threads sit at 50–99)
 
 
+def _own_cpu(pick) -> int | None:
+    """`pick` of the CPUs this process may run on (sorted), or None where it may run on only one."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return pick(cpus) if len(cpus) > 1 else None
+
+
 def control_cpu() -> int | None:
     """The CPU the paced loop is pinned to: the last this process may run on (the first takes more of
     the machine's interrupts), or None where it may run on only one."""
-    cpus = sorted(os.sched_getaffinity(0))
-    return cpus[-1] if len(cpus) > 1 else None
+    return _own_cpu(lambda cpus: cpus[-1])
 
 
 def first_cpu() -> int | None:
     """The CPU a second paced process takes (the simulated robot beside its controller, `driver`): the
     first this process may run on, or None where it may run on only one."""
-    cpus = sorted(os.sched_getaffinity(0))
-    return cpus[0] if len(cpus) > 1 else None
+    return _own_cpu(lambda cpus: cpus[0])
 
 
 def other_cpus() -> set[int]:
@@ -37,14 +41,13 @@ def other_cpus() -> set[int]:
 
 
 @contextlib.contextmanager
-def paced_loop(cpu: int | None | str = "control"):
-    """Within the block the calling thread runs on `cpu` alone (default `control_cpu`; None: where
-    it ran), at SCHED_FIFO CONTROL_PRIORITY where permitted (root, CAP_SYS_NICE or an rtprio
-    limit) and the process may run on more than one CPU; both are undone after. Yields what it got, for the run's JSON: {"cpu": int | None,
-    "scheduler": "SCHED_FIFO 50" or "SCHED_OTHER (…why)"}."""
+def paced_loop(cpu: int | None):
+    """Within the block the calling thread runs on `cpu` alone (`control_cpu` or `first_cpu`; None:
+    where it ran), at SCHED_FIFO CONTROL_PRIORITY where permitted (root, CAP_SYS_NICE or an rtprio
+    limit) and the process may run on more than one CPU; both are undone after. Yields what it got,
+    for the run's JSON: {"cpu": int | None, "scheduler": "SCHED_FIFO 50" or "SCHED_OTHER (…why)"}."""
     affinity, got = os.sched_getaffinity(0), {"cpu": None, "scheduler": "SCHED_OTHER"}
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    cpu = control_cpu() if cpu == "control" else cpu
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
         got["cpu"] = cpu

@@ -17,7 +17,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.controllers import add_controller
 from diagrams.metrics import compute_metrics
-from diagrams.realtime import paced_loop
+from diagrams.realtime import control_cpu, paced_loop
 from diagrams.scenario import Scenario, ScenarioError, SimulationError
 from diagrams.station import DualArmStation, add_dual_arm_station
 
@@ -106,7 +106,7 @@ class Simulation:
                 gc.freeze()
             try:
                 # Paced: on a CPU of its own at a real-time priority where granted (`diagrams.realtime`).
-                with paced_loop() if paced else contextlib.nullcontext() as self.paced_on:
+                with paced_loop(control_cpu()) if paced else contextlib.nullcontext() as self.paced_on:
                     self.simulator.Initialize()
                     t0 = time.perf_counter()
                     self.simulator.AdvanceTo(duration)

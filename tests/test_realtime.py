@@ -50,7 +50,7 @@ class TestPacedLoop(unittest.TestCase):
 
         from diagrams.realtime import control_cpu, other_cpus, paced_loop
         before, cpu = (os.sched_getaffinity(0), os.sched_getscheduler(0)), control_cpu()
-        with paced_loop() as got:
+        with paced_loop(cpu) as got:
             if cpu is None:  # a machine with one CPU: nothing to pin
                 self.assertIsNone(got["cpu"])
             else:
