@@ -264,6 +264,7 @@ def _record(sim, metrics: dict, task: dict) -> dict:
             "path_length_m": round(path, 6), "chatter": round(chatter, 3),
             "ldlj": round(min(ldlj), 4) if ldlj else None,  # the rougher arm's
             "qp_failure_steps": metrics["qp_failure_steps"], "controller_step_us": metrics["controller_step_us"],
+            "control_period_s": sim.scenario.control_period, "thread_switches": metrics["thread_switches"],
             "command_limit_violations": metrics["command_limit_violations"],
             "planning_time_s": metrics.get("planning_time_s"),
             "plans_over_budget": metrics.get("plans_over_budget"), "longest_plan_s": metrics.get("longest_plan_s"),
@@ -431,8 +432,11 @@ def summarize(records: list[dict], methods) -> dict:
                 "limit_violation_rate": sum(any((r.get("command_limit_violations") or {}).values()) for r in rs) / n,
                 "controller_step_us": ({"median": round(float(np.median([s["median"] for s in steps])), 2),
                                         "p99": round(float(np.median([s["p99"] for s in steps])), 2),
-                                        "max": round(float(max(s.get("max", s["p99"]) for s in steps)), 2)}
+                                        "max": round(float(max(s.get("max", s["p99"]) for s in steps)), 2),
+                                        "max_cpu": round(float(max(s.get("max_cpu", s.get("max", s["p99"]))
+                                                                   for s in steps)), 2)}
                                        if steps else None),
+                **_blocking(rs),
                 "plans_over_budget": (sum(r.get("plans_over_budget") or 0 for r in rs)
                                       if any(r.get("plans_over_budget") is not None for r in rs) else None),
                 "longest_plan_s": _dist(r.get("longest_plan_s") for r in rs),
@@ -442,6 +446,19 @@ def summarize(records: list[dict], methods) -> dict:
                 "worst_lateness_s": max(r["worst_lateness_s"] for r in paced) if paced else None,
             }
     return out
+
+
+def _blocking(rs: list[dict]) -> dict:
+    """Whether any update of these runs blocked: `over_period_runs {wall, cpu}`, the runs with an
+    update longer than a control period by the wall clock and by its own CPU time, and
+    `waited_runs`, the unpaced runs whose thread gave the CPU up to wait at all (`thread_switches`;
+    a paced run sleeps every period by design). None without the records' timings."""
+    timed = [r for r in rs if r.get("controller_step_us") and r.get("control_period_s")]
+    unpaced = [r for r in rs if r.get("thread_switches") and "missed_control_periods" not in r]
+    return {"over_period_runs": {name: sum(r["controller_step_us"].get(k, r["controller_step_us"]["max"])
+                                           > r["control_period_s"] * 1e6 for r in timed)
+                                 for name, k in (("wall", "max"), ("cpu", "max_cpu"))} if timed else None,
+            "waited_runs": sum(r["thread_switches"]["waited"] > 0 for r in unpaced) if unpaced else None}
 
 
 def parse_grid(items, settings=()) -> tuple:
@@ -707,7 +724,7 @@ def run_bench(n: int, seed: int, workers: int, methods, duration: float, progres
 
 _COLUMNS = ["method", "family", "n", "errors", "collision", "violation", "reach", "one reached", "settled", "deadlock",
             "min dist [m] p5/med", "time to goal [s] med", "path [m] med", "chatter med", "LDLJ med", "past limits", "QP fails",
-            "step µs med/p99/max"]
+            "step µs med/p99/max (CPU max)"]
 
 
 def _rows(methods: dict) -> list[str]:
@@ -725,8 +742,24 @@ def _rows(methods: dict) -> list[str]:
                 f"{s['ldlj']['median']:.1f}" if s.get("ldlj") else "-",
                 f"{s['limit_violation_rate']:.2f}" if "limit_violation_rate" in s else "-",
                 "-" if s["qp_failure_steps"] is None else str(s["qp_failure_steps"]),
-                f"{st['median']:.0f}/{st['p99']:.0f}/{st.get('max', st['p99']):.0f}" if st else "-"]) + " |")
+                (f"{st['median']:.0f}/{st['p99']:.0f}/{st.get('max', st['p99']):.0f}"
+                 f" ({st.get('max_cpu', st.get('max', st['p99'])):.0f})") if st else "-"]) + " |")
     return lines
+
+
+def _blocking_lines(methods: dict) -> list[str]:
+    """Each method's runs with an update longer than a control period (wall clock, CPU time) and its
+    unpaced runs whose thread waited, over all families."""
+    lines = []
+    for m, fams in methods.items():
+        over = [st["over_period_runs"] for st in fams.values() if st.get("over_period_runs")]
+        waited = [st["waited_runs"] for st in fams.values() if st.get("waited_runs") is not None]
+        if over:
+            n = sum(st["n"] for st in fams.values())
+            lines.append(f"updates past a control period, {m}: in {sum(o['wall'] for o in over)} of {n} runs by the "
+                         f"wall clock, {sum(o['cpu'] for o in over)} by their own CPU time"
+                         + (f"; runs whose thread waited: {sum(waited)}" if waited else ""))
+    return [""] + lines if lines else []
 
 
 def _realtime_lines(methods: dict) -> list[str]:
@@ -745,7 +778,8 @@ def markdown(summary: dict) -> str:
     """The summary table; with a grid, one row group per combination (a bold row naming its values)."""
     lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
     if "grid" not in summary:
-        return "\n".join(lines + _rows(summary["methods"]) + _realtime_lines(summary["methods"])) + "\n"
+        return "\n".join(lines + _rows(summary["methods"]) + _blocking_lines(summary["methods"])
+                         + _realtime_lines(summary["methods"])) + "\n"
     for block in summary["grid"]["combinations"]:
         name = ", ".join(f"{k} = {v}" for k, v in block["values"].items())
         lines.append(f"| **{name}** |" + " |" * (len(_COLUMNS) - 1))

@@ -34,6 +34,7 @@ def compile_all() -> None:
         if kernels.cache_ready():
             return
         key = kernels.sources_key()  # before the compile: a module edited meanwhile is compiled next time
+        forget_cached_kernels()
         from diagrams.scenario import load_scenario
         from diagrams.simulation import build_simulation
         for method in LAWS:
@@ -45,6 +46,23 @@ def compile_all() -> None:
                     if method == "vp_apf_plus":  # its first plan: the planner's kernels (systems.kernels.posture)
                         sim.simulator.Initialize()
         kernels.mark_cache_ready(key)
+
+
+def forget_cached_kernels() -> None:
+    """Empty numba's cache index of every kernel. Numba keys a function's machine code on its own file
+    alone, and freezes the globals it reads: a kernel whose file is unchanged would keep a constant of
+    an edited module (a layout's size) and fail or misread the state. So a compile starts afresh."""
+    import importlib
+    import pkgutil
+
+    import numba.core.registry
+
+    from systems import kernels
+    for info in pkgutil.iter_modules(kernels.__path__):
+        module = importlib.import_module(f"{kernels.__name__}.{info.name}")
+        for f in vars(module).values():
+            if isinstance(f, numba.core.registry.CPUDispatcher) and f.__module__ == module.__name__:
+                f._cache.flush()
 
 
 def ensure_compiled() -> None:

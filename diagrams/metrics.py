@@ -5,6 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 
+MEASURED = ("wall_time_s", "controller_step_us", "thread_switches", "planning_time_s", "longest_plan_s",
+            "plans_over_budget")
+"""A run's keys that the machine decides (its clocks and scheduler, and what counts them): two runs of
+one scenario agree on every other key."""
+
+
 def ee_positions(plant, arms, q_samples: np.ndarray) -> dict:
     """End-effector positions [m] of each arm for every column of q_samples (nq × N)."""
     ctx = plant.CreateDefaultContext()
@@ -21,17 +27,20 @@ def _round(x, nd=6):
 
 
 def update_times_us(logs: dict):
-    """The controller's wall time inside each of its updates [µs], from its logged state (the APF
-    laws' `update_time_us` telemetry column, the other controllers' `update_time_us` port); None
-    for a method without updates (`hold`). A sample logged before the first update (0) is dropped."""
+    """The controller's updates as a 2 × N array [µs]: row 0 each update's wall time, row 1 its CPU
+    time where the wall time passed `update_clock.CPU_READ_AFTER_US` (else the wall time, which bounds
+    it); from its logged state (the APF laws' `update_time_us`, `update_cpu_us` telemetry columns, the
+    other controllers' `update_time_us` port). None for a method without updates (`hold`). A sample
+    logged before the first update (0) is dropped."""
     if "telemetry" in logs:
         from systems.apf_common import TELEMETRY
-        a = logs["telemetry"].data()[TELEMETRY.index("update_time_us")]
+        i = TELEMETRY.index("update_time_us")
+        a = logs["telemetry"].data()[i:i + 2]
     elif "update_time" in logs:
-        a = logs["update_time"].data()[0]
+        a = logs["update_time"].data()
     else:
         return None
-    return a[a > 0.0]
+    return a[:, a[0] > 0.0]
 
 
 def _kernels(controller):
@@ -126,9 +135,10 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
     tau = logs["torque"].data()
     step_us = None
     steps = update_times_us(logs)
-    if steps is not None and len(steps):
-        step_us = {"median": _round(np.median(steps), 2), "p99": _round(np.percentile(steps, 99), 2),
-                   "max": _round(steps.max(), 2)}
+    if steps is not None and steps.shape[1]:
+        wall, cpu = steps
+        step_us = {"median": _round(np.median(wall), 2), "p99": _round(np.percentile(wall, 99), 2),
+                   "max": _round(wall.max(), 2), "max_cpu": _round(cpu.max(), 2)}
     min_d = float(d.min())
     return {
         "scenario": sc.description or "custom",
@@ -150,6 +160,7 @@ def compute_metrics(sim, wall_time_s: float, duration: float) -> dict:
         "time_to_goal_s": time_to_goal,
         "iterations": iterations,
         "controller_step_us": step_us,
+        "thread_switches": sim.switches,
         "planning_time_s": None,  # vp_apf_plus's, from its plan_status (`_law_summary`)
         "plan_latency": None,
         "plans_over_budget": None,

@@ -41,11 +41,11 @@ import copy
 import math
 import os
 import platform
-import time
 
 import numpy as np
 
 from diagrams.scenario import load_scenario
+from systems.update_clock import update_started, write_update_time
 from systems.vp_apf import VpApfController
 
 PERF_METHODS = ("hold", "vp_apf", "t_apf", "vp_apf_plus", "diffik_qp")
@@ -137,13 +137,13 @@ class _PortsOnly(VpApfController):
         self._recorded = recorded
 
     def _update(self, context, discrete_state):
-        t0 = time.perf_counter()
+        started = update_started()
         self._state_port.Eval(context)
         self._inputs(context)
         x = discrete_state.get_mutable_value(self._state_index)
         k = min(int(round(context.get_time() / self._dt)) + 1, len(self._recorded) - 1)
         x[:len(self._recorded[k])] = self._recorded[k]
-        x[self._update_time] = (time.perf_counter() - t0) * 1e6
+        write_update_time(x, self._update_time, started)
 
 
 def _stats(xs) -> dict:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import resource
 import sys
 import time
 from dataclasses import dataclass, field
@@ -82,6 +83,14 @@ def check_goals(station: DualArmStation, scenario: Scenario) -> dict:
     return solutions
 
 
+def thread_switches(before, after) -> dict:
+    """What took the run's thread off the CPU between two `getrusage(RUSAGE_THREAD)` readings:
+    `waited`, the times it gave the CPU up to wait (voluntary switches: a sleep, a lock, a page read
+    from disk), and `preempted`, the times the scheduler took it off (involuntary switches). Time
+    stolen by a hypervisor is neither: it shows only as an update's wall time above its CPU time."""
+    return {"waited": after.ru_nvcsw - before.ru_nvcsw, "preempted": after.ru_nivcsw - before.ru_nivcsw}
+
+
 @dataclass
 class Simulation:
     scenario: Scenario
@@ -92,6 +101,7 @@ class Simulation:
     visualizer: object = None
     _ee: dict = field(default=None, init=False, repr=False)  # `ee_positions`, once per run
     paced_on: dict = field(default=None, init=False)  # a paced run's CPU and scheduler (`paced_loop`)
+    switches: dict = field(default=None, init=False)  # the run's thread leaving the CPU (`thread_switches`)
 
     def run(self, duration: float | None = None) -> dict:
         """Advance to `duration` (the scenario's by default) and return the run's metrics."""
@@ -108,8 +118,10 @@ class Simulation:
                 # Paced: on a CPU of its own at a real-time priority where granted (`diagrams.realtime`).
                 with paced_loop(control_cpu()) if paced else contextlib.nullcontext() as self.paced_on:
                     self.simulator.Initialize()
+                    before = resource.getrusage(resource.RUSAGE_THREAD)
                     t0 = time.perf_counter()
                     self.simulator.AdvanceTo(duration)
+                    self.switches = thread_switches(before, resource.getrusage(resource.RUSAGE_THREAD))
             except RuntimeError as e:
                 raise SimulationError(self._failure(e)) from None
             finally:

@@ -30,16 +30,16 @@ ran. Either way the run's reported distances are SceneGraph's (the station's cle
 Subclasses give the law (`_set_law`: its compiled entries, `kernels.layout.LawKernels`, and its
 parameter record) and its inputs (`_inputs`).
 
-The update's own wall time (from reading the ports to the command, µs) is the telemetry's last
-column, `update_time_us`: the run's per-step cost lives in the Context like everything else the law
-writes (nothing is kept on the system during a run). It is the one column that differs between two
-runs of the same seed.
+The update's own wall time (from reading the ports to the command, µs) and, for a long one, its CPU
+time are the telemetry's last two columns, `update_time_us` and `update_cpu_us`
+(`systems.update_clock`): the run's per-step cost lives in the Context like everything else the law
+writes (nothing is kept on the system during a run). They are the two columns that differ between
+two runs of the same seed.
 """
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -53,6 +53,7 @@ from systems.kernels import layout
 from systems.kernels.layout import (MODE_DISTURBED, MODE_FREE, MODE_REACHED, MODE_REPULSING,  # noqa: F401
                                     TELEMETRY, Geometry, LawKernels, pack_law_tables)
 from systems.serial_chain import NotRepresentable, check_against_scene_graph, read_serial_chains
+from systems.update_clock import update_started, write_update_time
 
 # The telemetry's columns and the modes: the layout the kernels write (`kernels.layout`).
 MODE_COLUMNS = (TELEMETRY.index("mode_left"), TELEMETRY.index("mode_right"))
@@ -313,7 +314,7 @@ class ApfLawBase(LeafSystem):
         return self._inputs(context)
 
     def _update(self, context, discrete_state):
-        t0 = time.perf_counter()
+        started = update_started()
         state = self._state_port.Eval(context)
         x = discrete_state.get_mutable_value(self._state_index)
         inputs = self._step_inputs(context, x)
@@ -324,7 +325,7 @@ class ApfLawBase(LeafSystem):
         else:
             geometry = self.step_geometry(context, state[:self._nq], x)
             self._kernels.step(state, *inputs, geometry, x, floats, ints, step)
-        x[self._update_time] = (time.perf_counter() - t0) * 1e6
+        write_update_time(x, self._update_time, started)
 
     def step_geometry(self, context, q, x):
         """This step's `Geometry` (p_E, J_E, distances, n̂, p_l, p_r, row_l, row_r), on the

@@ -3,12 +3,11 @@ period and integrates its velocity into the PIDs' desired state, as the APF laws
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.kernels.command import integrate_within_limits
+from systems.update_clock import update_started, write_update_time
 
 
 class DiffIkIntegrator(LeafSystem):
@@ -19,8 +18,8 @@ class DiffIkIntegrator(LeafSystem):
 
     Drake's system outputs zero velocity when its QP fails; such steps are counted in a second
     discrete state, read with `qp_failure_steps(context)` (an exactly zero command from a successful
-    solve does not occur in practice). `update_time_us` is each update's own wall time (a state read
-    too: nothing is kept on the system).
+    solve does not occur in practice). `update_time_us` is each update's own wall time and CPU time
+    [µs] (`systems.update_clock`; a state read too: nothing is kept on the system).
     """
 
     def __init__(self, *, q0, q_lower, q_upper, control_period: float):
@@ -33,7 +32,7 @@ class DiffIkIntegrator(LeafSystem):
         self._index = self.DeclareDiscreteState(BasicVector(np.r_[np.asarray(q0, dtype=float), np.zeros(n)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0, update=self._update)
         self._failures = self.DeclareDiscreteState(1)
-        self._time_index = self.DeclareDiscreteState(1)
+        self._time_index = self.DeclareDiscreteState(2)  # [wall, CPU] µs
         self.DeclareStateOutputPort("desired_state", self._index)
         self.DeclareStateOutputPort("update_time_us", self._time_index)
         # Compiled (or loaded from numba's cache) here, not inside a timed run:
@@ -44,10 +43,10 @@ class DiffIkIntegrator(LeafSystem):
         return int(context.get_discrete_state(self._failures).get_value()[0])
 
     def _update(self, context, discrete_state):
-        t0 = time.perf_counter()
+        started = update_started()
         v = self._v_port.Eval(context)
         if not np.any(v):
             discrete_state.get_mutable_vector(self._failures).get_mutable_value()[0] += 1.0
         desired = discrete_state.get_mutable_vector(self._index).get_mutable_value()
         integrate_within_limits(desired, v, self._q_lower, self._q_upper, self._dt, self._nq)
-        discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6
+        write_update_time(discrete_state.get_mutable_value(self._time_index), 0, started)

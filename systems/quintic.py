@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.update_clock import update_started, write_update_time
 
 
 def quintic_blend(s: float) -> tuple[float, float]:
@@ -19,7 +19,8 @@ class QuinticTrajectory(LeafSystem):
     acceleration at both ends (the fifth-order polynomial the paper plans with). No avoidance.
 
     Output `desired_state` ([q; v], a state read) is updated in a periodic discrete event;
-    `update_time_us` is that update's own wall time (a state read too: nothing is kept on the system).
+    `update_time_us` is that update's own wall time and CPU time [µs] (`systems.update_clock`; a state
+    read too: nothing is kept on the system).
     """
 
     def __init__(self, *, q0, qf, move_time: float, control_period: float):
@@ -29,16 +30,16 @@ class QuinticTrajectory(LeafSystem):
         self._T = float(move_time)
         n = len(self._q0)
         self._index = self.DeclareDiscreteState(BasicVector(np.r_[self._q0, np.zeros(n)]))
-        self._time_index = self.DeclareDiscreteState(1)
+        self._time_index = self.DeclareDiscreteState(2)  # [wall, CPU] µs
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=control_period, offset_sec=0.0, update=self._update)
         self.DeclareStateOutputPort("desired_state", self._index)
         self.DeclareStateOutputPort("update_time_us", self._time_index)
 
     def _update(self, context, discrete_state):
-        t0 = time.perf_counter()
+        started = update_started()
         s = min(max(context.get_time() / self._T, 0.0), 1.0)
         pos, rate = quintic_blend(s)
         vel = rate / self._T
         discrete_state.get_mutable_vector(self._index).SetFromVector(
             np.concatenate((self._q0 + pos * self._dq, vel * self._dq)))
-        discrete_state.get_mutable_value(self._time_index)[0] = (time.perf_counter() - t0) * 1e6
+        write_update_time(discrete_state.get_mutable_value(self._time_index), 0, started)

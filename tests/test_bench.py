@@ -175,10 +175,12 @@ def strip(d):
     for methods in blocks:
         for fams in methods.values():
             for metrics in fams.values():
-                for key in ("controller_step_us", "longest_plan_s", "plans_over_budget"):  # wall-clock ones
+                for key in ("controller_step_us", "longest_plan_s", "plans_over_budget",  # wall-clock ones
+                            "over_period_runs", "waited_runs"):
                     metrics.pop(key, None)
     for t in d["tasks"]:
-        for key in ("controller_step_us", "planning_time_s", "longest_plan_s", "plans_over_budget", "worker_rss_mib"):
+        for key in ("controller_step_us", "planning_time_s", "longest_plan_s", "plans_over_budget", "worker_rss_mib",
+                    "thread_switches"):
             t.pop(key, None)
     return d
 
@@ -362,6 +364,26 @@ class TestFailedRuns(unittest.TestCase):
         self.assertEqual(s["error_rate"], 0.5)
         self.assertEqual(s["reach_rate"], 1.0)  # over the runs that completed
         self.assertIn("| 2 | 0.50 |", bench.markdown({"methods": {"vp_apf": {"free": s}}}))
+
+    def test_updates_past_a_period_are_counted_by_both_clocks(self):
+        def run(i, wall, cpu, waited):
+            return {"family": "free", "index": i, "method": "vp_apf", "min_distance_m": 0.1, "collided": False,
+                    "safety_violated": False, "reached": True, "one_reached": True, "settled": True,
+                    "deadlock": False, "time_to_goal_s": 2.0, "path_length_m": 1.0, "chatter": 1.0,
+                    "qp_failure_steps": None, "control_period_s": 0.005,
+                    "controller_step_us": {"median": 20.0, "p99": 50.0, "max": wall, "max_cpu": cpu},
+                    "thread_switches": {"waited": waited, "preempted": 3}}
+        # preempted for 6 ms; computed for 5.5 ms; waited (a voluntary switch) inside 0.1 ms
+        records = [run(0, 6000.0, 300.0, 0), run(1, 5600.0, 5500.0, 0), run(2, 100.0, 100.0, 1)]
+        s = bench.summarize(records, ["vp_apf"])["vp_apf"]["free"]
+        self.assertEqual(s["over_period_runs"], {"wall": 2, "cpu": 1})
+        self.assertEqual(s["waited_runs"], 1)
+        self.assertEqual(s["controller_step_us"]["max"], 6000.0)
+        self.assertEqual(s["controller_step_us"]["max_cpu"], 5500.0)
+        table = bench.markdown({"methods": {"vp_apf": {"free": s}}})
+        self.assertIn("| 20/50/6000 (5500) |", table)
+        self.assertIn("vp_apf: in 2 of 3 runs by the wall clock, 1 by their own CPU time; runs whose thread "
+                      "waited: 1", table)
 
     def test_run_task_records_the_error(self):
         from unittest import mock

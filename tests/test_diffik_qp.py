@@ -24,7 +24,7 @@ class TestDiffIkQp(unittest.TestCase):
         # The QP is solved once per control period, in the glue's discrete update, whose own wall time
         # is a state of the glue (logged), not a list on it.
         from diagrams.metrics import update_times_us
-        self.assertEqual(len(update_times_us(sim.logs())), round(sc.duration / sc.control_period))
+        self.assertEqual(update_times_us(sim.logs()).shape, (2, round(sc.duration / sc.control_period)))
         self.assertFalse(hasattr(sim.controller, "step_times_us"))
 
     def test_qp_failures_are_counted_in_the_context(self):

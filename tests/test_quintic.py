@@ -30,7 +30,9 @@ class TestQuintic(unittest.TestCase):
         # one context leaves another context of the same system untouched (nothing kept on the system).
         sys_ = QuinticTrajectory(q0=np.zeros(3), qf=np.ones(3), move_time=1.0, control_period=0.005)
         ctx, other = sys_.CreateDefaultContext(), sys_.CreateDefaultContext()
-        self.assertEqual(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
+        self.assertEqual(list(sys_.GetOutputPort("update_time_us").Eval(ctx)), [0.0, 0.0])
         ctx.SetDiscreteState(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
-        self.assertGreater(sys_.GetOutputPort("update_time_us").Eval(ctx)[0], 0.0)
-        self.assertEqual(sys_.GetOutputPort("update_time_us").Eval(other)[0], 0.0)
+        wall, cpu = sys_.GetOutputPort("update_time_us").Eval(ctx)
+        self.assertGreater(wall, 0.0)
+        self.assertEqual(cpu, wall)  # a short update: its wall time bounds its CPU time
+        self.assertEqual(list(sys_.GetOutputPort("update_time_us").Eval(other)), [0.0, 0.0])

@@ -1,4 +1,5 @@
-"""Runs paced by the wall clock (`--realtime`): the control periods that start late are counted."""
+"""Runs paced by the wall clock (`--realtime`): the control periods that start late are counted; an
+update's own clocks (wall and CPU) and its thread's waits tell a blocking update from a preempted one."""
 
 import time
 import unittest
@@ -68,6 +69,48 @@ class TestPacedLoop(unittest.TestCase):
     def test_a_paced_run_reports_where_it_ran(self):
         m = build_simulation(crossing("vp_apf", 0.2)).run()
         self.assertIn("scheduler", m["paced_on"])
+
+
+class TestUpdateClock(unittest.TestCase):
+    """`systems.update_clock` and `diagrams.simulation.thread_switches`."""
+
+    def test_a_short_update_writes_its_wall_time_twice(self):
+        from systems.update_clock import update_started, write_update_time
+        out = [0.0, 0.0, 0.0]
+        write_update_time(out, 1, update_started())
+        self.assertGreater(out[1], 0.0)
+        self.assertLess(out[1], 1000.0)
+        self.assertEqual(out[2], out[1])  # below CPU_READ_AFTER_US the wall time stands for both
+        self.assertEqual(out[0], 0.0)
+
+    def test_time_off_the_cpu_is_wall_time_and_not_cpu_time(self):
+        from systems.update_clock import update_started, write_update_time
+        out = [0.0, 0.0]
+        started = update_started()
+        time.sleep(0.004)  # an update that waits 4 ms
+        write_update_time(out, 0, started)
+        self.assertGreaterEqual(out[0], 4000.0)
+        self.assertLess(out[1], 500.0)  # a sleep computes nothing: measured < 0.1 ms
+
+    def test_an_update_that_computes_long_shows_it_in_cpu_time(self):
+        from systems.update_clock import update_started, write_update_time
+        out = [0.0, 0.0]
+        started = update_started()
+        while time.thread_time_ns() - started[1] < 3_000_000:  # 3 ms of this thread's CPU
+            pass
+        write_update_time(out, 0, started)
+        self.assertGreaterEqual(out[1], 3000.0)
+        self.assertLessEqual(out[1], out[0])
+
+    def test_a_wait_is_counted_as_a_voluntary_switch(self):
+        import resource
+
+        from diagrams.simulation import thread_switches
+        before = resource.getrusage(resource.RUSAGE_THREAD)
+        time.sleep(0.002)
+        got = thread_switches(before, resource.getrusage(resource.RUSAGE_THREAD))
+        self.assertGreaterEqual(got["waited"], 1)
+        self.assertGreaterEqual(got["preempted"], 0)
 
 
 if __name__ == "__main__":

@@ -9,13 +9,14 @@ from pathlib import Path
 import pytest
 
 import run_sim
+from diagrams.metrics import MEASURED
 from in_process import run_main as _main
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"scenario", "method", "seed", "sim_time_s", "wall_time_s", "safety_distance_m", "min_distance_m",
         "final_distance_m", "collided", "safety_violated", "goal_tolerance_m", "goal_error_m", "reached",
         "time_to_goal_s", "iterations", "controller_step_us", "max_joint_speed_rad_s", "max_joint_torque_nm",
-        "yielded", "backend"}
+        "yielded", "backend", "thread_switches"}
 
 
 def cli(*args):
@@ -73,8 +74,7 @@ class TestCli(unittest.TestCase):
                     self.assertEqual(run_sim.main(["crossing", "--method", method, "--duration", "2", "--seed", "4",
                                                    "--json", str(out)]), 0)
                     m = json.loads(out.read_text())
-                    for key in ("wall_time_s", "controller_step_us", "planning_time_s", "longest_plan_s",
-                                "plans_over_budget"):  # wall-clock measurements, and what counts them
+                    for key in MEASURED:
                         m.pop(key)
                     runs.append(m)
                 with self.subTest(method):
@@ -154,7 +154,7 @@ class TestSubcommands(unittest.TestCase):
                 self.assertEqual(rc, 0, err)
                 self.assertIn("crossing, method hold", out)
                 m = json.loads(path.read_text())
-                runs.append({k: v for k, v in m.items() if k not in ("wall_time_s", "controller_step_us", "planning_time_s")})
+                runs.append({k: v for k, v in m.items() if k not in MEASURED})
             self.assertEqual(runs[0], runs[1])
 
     def test_list_and_its_old_spelling(self):

@@ -290,7 +290,7 @@ class TestOtherCollisionGeometry(unittest.TestCase):
             m_plain = plain.run()
         # The torso lies within 0.1 m of the shoulders: had it counted, the distances would be < 0.1 m.
         self.assertAlmostEqual(m["min_distance_m"], m_plain["min_distance_m"], delta=1e-6)
-        timing = T["update_time_us"]  # the one wall-clock column
+        timing = [T["update_time_us"], T["update_cpu_us"]]  # the two clock columns
         np.testing.assert_allclose(np.delete(tel, timing, 0), np.delete(plain.logs()["telemetry"].data(), timing, 0),
                                    atol=1e-9)
 

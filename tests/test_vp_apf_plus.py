@@ -538,12 +538,11 @@ class TestRuns(unittest.TestCase):
     def test_same_seed_same_run(self):
         a = build_simulation(crossing(duration=2.0)).run()
         b = build_simulation(crossing(duration=2.0)).run()
+        from diagrams.metrics import MEASURED
         for m in (a, b):
-            m.pop("wall_time_s")
-            m.pop("controller_step_us")
-            self.assertGreater(m.pop("planning_time_s"), 0.0)  # timings, and what depends on them
-            m.pop("longest_plan_s")
-            m.pop("plans_over_budget")
+            self.assertGreater(m["planning_time_s"], 0.0)
+            for key in MEASURED:  # timings, and what depends on them
+                m.pop(key)
         self.assertEqual(a, b)
 
 
@@ -584,8 +583,10 @@ class TestDisturbance(unittest.TestCase):
         # Equal but for the wall-clock timings the Context holds (and the count of plans over budget).
         from systems.vp_apf_plus import OVER_BUDGET, PLANNING_TIME, WORST_PLAN
         timings = [PLANNING_TIME, WORST_PLAN, OVER_BUDGET]
-        np.testing.assert_array_equal(np.delete(tel, T["update_time_us"], 0), np.delete(tel2, T["update_time_us"], 0))
+        clocks = [T["update_time_us"], T["update_cpu_us"]]
+        np.testing.assert_array_equal(np.delete(tel, clocks, 0), np.delete(tel2, clocks, 0))
         np.testing.assert_array_equal(np.delete(status, timings, 0), np.delete(status2, timings, 0))
         self.assertTrue((status[PLANNING_TIME] > 0.0).all())  # the initialization event's plan, kept
         self.assertEqual((tel[T["update_time_us"]] > 0.0).sum(), round(sc.duration / sc.control_period))
+        self.assertTrue((tel[T["update_cpu_us"]] <= tel[T["update_time_us"]]).all())  # CPU ⊂ wall
         self.assertEqual(m["min_distance_m"], m2["min_distance_m"])

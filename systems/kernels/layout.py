@@ -24,7 +24,7 @@ TELEMETRY = (["distance", "clearance"]
              + [f"v_att_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + [f"v_rep_{s}_{c}" for s in ("left", "right") for c in "xyz"]
              + ["mode_left", "mode_right", "goal_error_left", "goal_error_right", "num_pairs",
-                "distance_fallback", "update_time_us"])
+                "distance_fallback", "update_time_us", "update_cpu_us"])
 TELEMETRY_SIZE = len(TELEMETRY)
 TEL_DISTANCE = TELEMETRY.index("distance")
 TEL_P_LEFT, TEL_P_RIGHT = TELEMETRY.index("p_left_m_x"), TELEMETRY.index("p_right_m_x")
@@ -34,7 +34,8 @@ TEL_MODE = TELEMETRY.index("mode_left")            # then mode_right
 TEL_GOAL_ERROR = TELEMETRY.index("goal_error_left")
 TEL_NUM_PAIRS = TELEMETRY.index("num_pairs")
 TEL_FALLBACK = TELEMETRY.index("distance_fallback")  # written by ApfLawBase's SceneGraph path
-TEL_UPDATE_TIME = TELEMETRY.index("update_time_us")  # written by the LeafSystem (a wall-clock timing)
+TEL_UPDATE_TIME = TELEMETRY.index("update_time_us")  # written by the LeafSystem (`systems.update_clock`),
+assert TELEMETRY[TEL_UPDATE_TIME + 1] == "update_cpu_us"  # then the update's CPU time
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
 
 
