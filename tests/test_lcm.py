@@ -202,10 +202,11 @@ def loopback_route() -> str | None:
 
 def start(role, *args, duration):
     """`run_sim.py ROLE crossing`, in a process group of its own (a terminal's Ctrl-C reaches the group:
-    the controller and its planner worker)."""
+    the controller and its planner worker), with SIGINT's default disposition, as a terminal gives it
+    (a test run started in the background, `cmd &` or nohup, would pass SIGINT on ignored)."""
     return subprocess.Popen([sys.executable, str(ROOT / "run_sim.py"), role, "crossing", "--duration", str(duration),
                              *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            process_group=0)
+                            process_group=0, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 class TestTwoProcesses(unittest.TestCase):
