@@ -4,7 +4,7 @@ time as well, written into the controller's state (a Context value like the rest
 The wall time says when the command was ready; on a shared machine it also holds whatever ran while
 the update's thread was off the CPU (another process, or the hypervisor's steal). The thread's CPU
 time (`time.thread_time_ns`, which on a paravirtualised kernel leaves stolen time out) is what the
-update itself computed. Reading it is a system call (about 1 µs on the 2-core VM, against 0.1 µs for
+update itself computed. Reading it is a system call (1–3 µs on the 2-core VM, against 0.1 µs for
 the wall clock), so it is read at every start but at the end only where the wall time passed
 `CPU_READ_AFTER_US`; below that the wall time is the column's value, an upper bound of the CPU time.
 """
@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import time
 
-# A fifth of the 5 ms control period, and 3× the longest update a law has when nothing interferes.
+# A fifth of the 5 ms control period; twice the longest update of any controller when nothing interferes
+# (Drake's QP, about 0.5 ms on the 2-core VM).
 CPU_READ_AFTER_US = 1000.0
 
 
