@@ -51,7 +51,9 @@ def compile_all() -> None:
 def forget_cached_kernels() -> None:
     """Empty numba's cache index of every kernel. Numba keys a function's machine code on its own file
     alone, and freezes the globals it reads: a kernel whose file is unchanged would keep a constant of
-    an edited module (a layout's size) and fail or misread the state. So a compile starts afresh."""
+    an edited module (a layout's size) and fail or misread the state. So a compile starts afresh
+    (through each dispatcher's `_cache`, numba's own but private: a numba that renames it fails the
+    compile with an AttributeError, not silently)."""
     import importlib
     import pkgutil
 

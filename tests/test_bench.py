@@ -12,6 +12,7 @@ import pytest
 import numpy as np
 
 from diagrams import bench
+from diagrams.metrics import MEASURED
 from diagrams.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -179,8 +180,7 @@ def strip(d):
                             "over_period_runs", "waited_runs"):
                     metrics.pop(key, None)
     for t in d["tasks"]:
-        for key in ("controller_step_us", "planning_time_s", "longest_plan_s", "plans_over_budget", "worker_rss_mib",
-                    "thread_switches"):
+        for key in (*MEASURED, "worker_rss_mib"):
             t.pop(key, None)
     return d
 

@@ -34,8 +34,9 @@ TEL_MODE = TELEMETRY.index("mode_left")            # then mode_right
 TEL_GOAL_ERROR = TELEMETRY.index("goal_error_left")
 TEL_NUM_PAIRS = TELEMETRY.index("num_pairs")
 TEL_FALLBACK = TELEMETRY.index("distance_fallback")  # written by ApfLawBase's SceneGraph path
-TEL_UPDATE_TIME = TELEMETRY.index("update_time_us")  # written by the LeafSystem (`systems.update_clock`),
-assert TELEMETRY[TEL_UPDATE_TIME + 1] == "update_cpu_us"  # then the update's CPU time
+# Written by the LeafSystem (`systems.update_clock`): the update's wall time, then its CPU time.
+TEL_UPDATE_TIME = TELEMETRY.index("update_time_us")
+assert TELEMETRY[TEL_UPDATE_TIME + 1] == "update_cpu_us"
 MODE_FREE, MODE_REPULSING, MODE_DISTURBED, MODE_REACHED = 0.0, 1.0, 2.0, 3.0
 
 
